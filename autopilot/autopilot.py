@@ -143,6 +143,8 @@ class Autopilot:
             return False, "no sensor data yet"
         if self.t_s < self.ready_after_s:
             return False, "estimator not aligned yet"
+        if not r.estimator_ready:
+            return False, r.estimator_reason or "estimator not ready"
         if r.gps_fix < 3 and not self.params["COM_ARM_WO_GPS"]:
             return False, "no 3D GPS fix"
         return True, ""

@@ -12,6 +12,8 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from autopilot.params_sensing import SENSING_ROWS
+
 INT32 = "INT32"
 REAL32 = "REAL32"
 
@@ -142,7 +144,7 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_MOVES", I, 8, 1, 100, "", "MPC move blocks over the horizon (decision moves per channel)"),
     _p("MPC_DA_MAX", R, 6.0, 0.0, 30.0, "m/s^2", "Bound on the MPC correction to the PID acceleration"),
     _p("MPC_DYAW_MAX", R, 0.5, 0.0, 10.0, "rad/s", "Bound on the MPC correction to the yaw-rate setpoint"),
-)
+) + tuple(_p(*row) for row in SENSING_ROWS)  # sensors, estimator, failure injection (params_sensing.py)
 
 PARAMS_BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAM_TABLE}
 assert all(len(p.name) <= 16 for p in PARAM_TABLE), "MAVLink param ids are at most 16 characters"

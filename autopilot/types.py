@@ -17,8 +17,10 @@ Quat = tuple[float, float, float, float]  # (w, x, y, z), body -> world
 class SensorReading:
     """What the sensors tell the autopilot (the only input it has; never the simulator's truth).
 
-    The ideal sensor model fills these with the true state (the paper's assumption); the noisy model adds
-    noise, bias and latency.
+    With `--sensors ideal` these are the true state (the paper's assumption, passed through); with
+    `--sensors realistic` they are the onboard estimator's output (autopilot/estimation). The validity flags
+    say what the estimator vouches for (PX4's xy_valid, v_xy_valid, z_valid, attitude valid, and its pre-arm
+    readiness); `estimator_reason` is why it is not ready (for the pre-arm STATUSTEXT).
     """
 
     t_s: float
@@ -33,6 +35,12 @@ class SensorReading:
     satellites: int = 12
     eph_m: float = 0.5
     epv_m: float = 0.8
+    pos_valid: bool = True
+    vel_valid: bool = True
+    hgt_valid: bool = True
+    att_valid: bool = True
+    estimator_ready: bool = True
+    estimator_reason: str = ""
 
 
 @dataclass(slots=True)

@@ -39,6 +39,13 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
                    help="set a parameter from the table (repeatable; see `sitl params`)")
     p.add_argument("--params", metavar="FILE", help="parameter file: NAME VALUE per line (or a QGC export)")
     p.add_argument("--log", metavar="OUT.mcap", help="write an MCAP flight log")
+    p.add_argument("--sensors", default="realistic", choices=["realistic", "ideal"],
+                   help="realistic: IMU/GPS/baro/mag models and the onboard EKF (default); ideal: the true state "
+                        "(the paper's assumption)")
+    p.add_argument("--inject", action="append", default=[], metavar="T:UNIT:TYPE",
+                   help="inject a failure at sim time T s (repeatable): e.g. 22:gps:off, 30:motor1:0.5, "
+                        "40:battery:off; units gyro accel mag baro gps motorN battery, types ok off stuck wrong "
+                        "intermittent")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,6 +97,15 @@ def load_params(args) -> dict:
     return values
 
 
+def load_faults(args) -> list:
+    from sitl.faults import parse_inject
+
+    try:
+        return [parse_inject(text) for text in getattr(args, "inject", []) or []]
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
 def load_plan(path: str):
     from autopilot.mission.qgc import PlanError, load_mission
 
@@ -117,7 +133,8 @@ def cmd_fly(args) -> int:
         params.setdefault("CTRL_TYPE", 0)
     wind = make_wind(args.wind, args.seed)
     cfg = SimConfig(mission=mission, wind=args.wind, controller=args.controller, seed=args.seed, dt_s=args.dt,
-                    integrator=args.integrator, params=params, mission_name=Path(args.plan).name)
+                    integrator=args.integrator, params=params, mission_name=Path(args.plan).name,
+                    sensors=args.sensors, faults=load_faults(args))
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:

@@ -23,10 +23,12 @@ from autopilot.mission.model import Mission
 from autopilot.params import ParamStore
 from autopilot.types import RefSample
 from sitl.dynamics.quadrotor import QuadParams, Quadrotor
+from sitl.faults import FaultSpec, FaultState, inject_failure
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample, SampleSink
-from sitl.sensors import SensorModel
+from sitl.sensors import SensorModel, SensorSuite
 from sitl.wind.base import NoWind, WindModel
 
+SENSOR_PARAMS_IDEAL = ("SIM_GPS_NOISE", "SIM_GPS_LAT_S", "SIM_IMU_NOISE", "SIM_IMU_BIAS", "SIM_ATT_NOISE")
 DEFAULT_HOME = (-2.2128, -80.9563, 2.0)  # Salinas, Santa Elena, on Ecuador's shore (lat, lon, alt AMSL)
 
 
@@ -49,6 +51,8 @@ class SimConfig:
     home: tuple[float, float, float] | None = None
     params: dict = field(default_factory=dict)
     mission_name: str = ""
+    sensors: str = "ideal"  # ideal (the paper's: the state itself) | realistic (sensor models + EKF)
+    faults: list[FaultSpec] = field(default_factory=list)  # scheduled failures (`--inject`), sim times
 
 
 class Simulation:
@@ -64,7 +68,12 @@ class Simulation:
         self.home = cfg.home or (cfg.mission.home if cfg.mission and cfg.mission.home else DEFAULT_HOME)
         self.quad = Quadrotor(QuadParams.from_params(self.params), cfg.integrator)
         self.wind = wind if wind is not None else load_wind_model(cfg.wind, cfg.seed)
-        self.sensors = SensorModel(self.params, self.rng_sensors)
+        self.faults = FaultState()
+        self.sensors, self.estimator = make_sensing(cfg.sensors, self.params, self.rng_sensors, self.home,
+                                                    self.faults)
+        self.fault_schedule = sorted(cfg.faults, key=lambda f: f.t_s)
+        if self.fault_schedule:
+            self.params.set("SYS_FAILURE_EN", 1)  # asking for a fault on the command line enables injection
         controller = make_controller(cfg.controller, self.params, Airframe.from_params(self.params))
         self.autopilot = Autopilot(self.params, self.home, controller, cfg.mission)
         self.sinks: list[SampleSink] = []
@@ -88,13 +97,28 @@ class Simulation:
         self.sample_div = max(1, int(round(1.0 / (SAMPLE_RATE_HZ * self.dt_s))))
 
     def _on_param(self, name: str, value) -> None:
-        if name.startswith("SIM_") and name not in ("SIM_GPS_NOISE", "SIM_GPS_LAT_S", "SIM_IMU_NOISE",
-                                                   "SIM_IMU_BIAS", "SIM_ATT_NOISE"):
+        if name in SENSOR_PARAMS_IDEAL:
+            self.sensors.refresh()
+        elif name.startswith("SIM_"):
             self.quad.p = QuadParams.from_params(self.params)
         elif name == "CTRL_RATE_HZ":
             self._set_rates()
         elif name == "WIND_SCALE":
             self.wind_scale = float(value)
+
+    def _due_faults(self, t: float) -> None:
+        while self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
+            f = self.fault_schedule.pop(0)
+            inject_failure(self, f.unit, f.ftype, f.instance, f.value)
+
+    def _estimator_events(self) -> None:
+        events, self.estimator.events = self.estimator.events, []
+        for _, level, text in events:
+            self.autopilot.emit(level, text)  # the flight software announces it (STATUSTEXT, /events)
+
+    def announce(self, level: str, text: str) -> None:
+        """A world event (e.g. an injected failure): logged on /events, not sent as the vehicle's STATUSTEXT."""
+        self._event(level, text)
 
     def _event(self, level: str, text: str) -> None:
         self.events.append((self.t_s, level, text))
@@ -112,7 +136,11 @@ class Simulation:
             t = k * dt
             self.t_s = t
             if k % ctrl_div == 0:
-                reading = self.sensors.read(quad)
+                if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
+                    self._due_faults(t)
+                reading = self.estimator.update(self.sensors.read(quad))
+                if self.estimator.events:
+                    self._estimator_events()
                 out, self.ref = ap.update(t, reading, dt * ctrl_div)
                 self.rotor_cmd = out.rotor_cmd_radps
             if k % sample_div == 0:
@@ -182,7 +210,10 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
     """Arm, start the mission at t = 0 and step until landed (plus a little) or the mission ended in a hold.
     `on_chunk()` runs after every 0.1 s of sim time (e.g. the log's MAVLink telemetry). Returns the wall time."""
     ap = sim.autopilot
-    ap.last_reading = sim.sensors.read(sim.quad)  # the autopilot sees the vehicle on its pad at t = 0
+    if not sim.estimator.ready:
+        wait_estimator_ready(sim)
+    else:
+        ap.last_reading = sim.estimator.update(sim.sensors.read(sim.quad))  # on its pad at t = 0
     ok, why = ap.arm()
     if not ok:
         raise RuntimeError(f"cannot arm: {why}")
@@ -205,6 +236,26 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
         elif sim.t_s >= end_t:
             break
     return time.perf_counter() - wall0
+
+
+def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0) -> None:
+    """Step the disarmed vehicle on its pad until the estimator has aligned and passed its GPS checks."""
+    t_end = sim.t_s + limit_s
+    while not sim.estimator.ready and sim.t_s < t_end:
+        sim.step(10)
+    if not sim.estimator.ready:
+        raise RuntimeError(f"cannot arm: {sim.estimator.status()['reason']}")
+
+
+def make_sensing(kind: str, params, rng, home, faults: FaultState):
+    """(sensor model, estimator) for `--sensors ideal | realistic`."""
+    from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
+
+    if kind == "ideal":
+        return SensorModel(params, rng), PassThroughEstimator()
+    if kind == "realistic":
+        return SensorSuite(params, rng, home, faults), EkfEstimator(params, home)
+    raise ValueError(f"--sensors {kind!r}: expected ideal or realistic")
 
 
 def run_metrics(sim: Simulation, collector: SampleCollector, wall_s: float, mission_name: str) -> dict:

@@ -22,7 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl.cli import CliError, _add_common_flight_args, load_params, load_plan, make_wind, open_recorder
+from sitl.cli import CliError, _add_common_flight_args, load_faults, load_params, load_plan, make_wind, open_recorder
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
@@ -117,7 +117,8 @@ def build_simulation(args, params: dict):
     wind = make_wind(args.wind, args.seed)
     cfg = SimConfig(mission=mission, wind=args.wind, controller=controller, seed=args.seed, dt_s=args.dt,
                     home=parse_home(args.home), params=params,
-                    mission_name=Path(args.mission).name if args.mission else "")
+                    mission_name=Path(args.mission).name if args.mission else "",
+                    sensors=args.sensors, faults=load_faults(args))
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:

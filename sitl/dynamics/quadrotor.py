@@ -84,7 +84,7 @@ class Quadrotor:
 
     __slots__ = (
         "p", "t_s", "pos_m", "vel_mps", "quat", "omega_radps", "rotor_radps", "on_ground",
-        "integrator", "last_force_n", "last_accel_body", "last_u", "_lag_key", "_lag_a",
+        "integrator", "last_force_n", "last_accel_body", "last_u", "_lag_key", "_lag_a", "thrust_factor",
     )
 
     def __init__(self, params: QuadParams | None = None, integrator: str = "euler",
@@ -105,12 +105,14 @@ class Quadrotor:
         self.last_u: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._lag_key: tuple[float, float] | None = None
         self._lag_a = 1.0
+        self.thrust_factor: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # injected motor faults
 
     # ------------------------------------------------------------------ eq. 1
     def inputs(self, w: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         """Motion modes U = [U1, U2, U3, U4] from rotor speeds (eq. 1)."""
         p = self.p
-        w1s, w2s, w3s, w4s = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
+        k = self.thrust_factor  # a failed motor (sitl/faults.py) gives k < 1 of its thrust and drag torque
+        w1s, w2s, w3s, w4s = w[0] * w[0] * k[0], w[1] * w[1] * k[1], w[2] * w[2] * k[2], w[3] * w[3] * k[3]
         kf, km, L = p.kf, p.km, p.arm_m
         return (
             kf * (w1s + w2s + w3s + w4s),

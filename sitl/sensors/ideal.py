@@ -1,4 +1,4 @@
-"""The sensor model: the autopilot's only window on the simulated world.
+"""`--sensors ideal`: the paper's assumption, the state itself handed to the flight software.
 
 Ideal by default (the paper's assumption: the state is measured exactly). With SIM_GPS_NOISE, SIM_GPS_LAT_S,
 SIM_IMU_NOISE, SIM_IMU_BIAS or SIM_ATT_NOISE set, readings get Gaussian noise, a constant gyro bias drawn
@@ -18,17 +18,30 @@ from sitl.dynamics.quadrotor import Quadrotor, euler_to_quat
 
 
 class SensorModel:
+    realistic = False
+
     def __init__(self, params, rng: np.random.Generator) -> None:
+        self.params = params
+        self.rng = rng
+        self.gyro_bias = (0.0, 0.0, 0.0)
+        self._bias_sigma = 0.0
+        self._history: deque = deque()
+        self.last: dict = {}
+        self.refresh()
+
+    def refresh(self) -> None:
+        """(Re)read the parameters: a SIM_* noise set over MAVLink takes effect at once."""
+        params, rng = self.params, self.rng
         self.gps_sigma = float(params["SIM_GPS_NOISE"])
         self.gps_lat_s = float(params["SIM_GPS_LAT_S"])
         self.gyro_sigma = float(params["SIM_IMU_NOISE"])
         self.att_sigma = float(params["SIM_ATT_NOISE"])
-        self.rng = rng
         b = float(params["SIM_IMU_BIAS"])
-        self.gyro_bias = tuple(float(x) for x in rng.normal(0.0, b, 3)) if b > 0 else (0.0, 0.0, 0.0)
+        if b != self._bias_sigma:  # a new bias magnitude: a new turn-on bias from the seeded generator
+            self.gyro_bias = tuple(float(x) for x in rng.normal(0.0, b, 3)) if b > 0 else (0.0, 0.0, 0.0)
+            self._bias_sigma = b
         self.ideal = self.gps_sigma == 0 and self.gps_lat_s == 0 and self.gyro_sigma == 0 \
             and self.att_sigma == 0 and b == 0
-        self._history: deque = deque()
 
     def read(self, q: Quadrotor) -> SensorReading:
         euler = q.euler_rad()

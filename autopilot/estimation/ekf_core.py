@@ -1,0 +1,144 @@
+"""Error-state EKF core: plain numpy arrays in, arrays out, no objects (so numba can compile it later).
+
+Nominal state x (16): p (0:3, ENU m), v (3:6, ENU m/s), q (6:10, w x y z, body FLU -> world ENU),
+b_g (10:13, rad/s), b_a (13:16, m/s^2). Error state dx (15): dp, dv, dtheta (world-frame attitude error,
+q_true = exp(dtheta) (x) q), db_g, db_a; covariance P (15 x 15).
+
+- `propagate_nominal` integrates one IMU sample (strapdown: q <- q (x) exp((w_m - b_g) dt),
+  v <- v + (R (a_m - b_a) + g) dt, p <- p + v dt), at IMU rate.
+- `predict_covariance` advances P over an accumulated interval T with the linearised error dynamics
+  dp' = dv, dv' = -[R a]x dtheta - R db_a, dtheta' = -R db_g, biases random walks; P <- F P F^T + Q with
+  F = I + A T. PX4's EKF2 does the same at its 100 Hz filter rate.
+- `fuse_direct` is a sequential scalar update for a measurement of one error-state element (GPS position
+  and velocity, baro height, heading: all are direct here): innovation gate on the test ratio
+  r^2 / (gate^2 S), PX4's definition, and the correction injected into x at once (error reset to zero).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+N_X = 16
+N_DX = 15
+
+
+def new_state() -> tuple[np.ndarray, np.ndarray]:
+    x = np.zeros(N_X)
+    x[6] = 1.0
+    return x, np.zeros((N_DX, N_DX))
+
+
+def quat_to_rot(x: np.ndarray) -> np.ndarray:
+    w, qx, qy, qz = x[6], x[7], x[8], x[9]
+    return np.array((
+        (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)),
+        (2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)),
+        (2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)),
+    ))
+
+
+def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
+                      dt: float, g: float) -> tuple[float, float, float]:
+    """One strapdown step in place; returns the bias-corrected specific force in the world frame."""
+    px, py, pz, vx0, vy0, vz0, qw, qx, qy, qz, bgx, bgy, bgz, bax, bay, baz = x.tolist()
+    wx, wy, wz = gx - bgx, gy - bgy, gz - bgz
+    fx, fy, fz = ax - bax, ay - bay, az - baz
+    # rotate the specific force with the attitude at the start of the step
+    awx = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
+    awy = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
+    awz = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
+    vx1 = vx0 + awx * dt
+    vy1 = vy0 + awy * dt
+    vz1 = vz0 + (awz - g) * dt
+    # q <- q (x) exp(w dt / 2)
+    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ang > 1e-12:
+        s = math.sin(ang) / ang
+        dw, dx_, dy_, dz_ = math.cos(ang), hx * s, hy * s, hz * s
+    else:
+        dw, dx_, dy_, dz_ = 1.0, hx, hy, hz
+    nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
+    nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
+    ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
+    nz = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw
+    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    x[0:10] = (px + 0.5 * (vx0 + vx1) * dt, py + 0.5 * (vy0 + vy1) * dt, pz + 0.5 * (vz0 + vz1) * dt,
+               vx1, vy1, vz1, nw * n, nx * n, ny * n, nz * n)
+    return awx, awy, awz
+
+
+def predict_covariance(x: np.ndarray, P: np.ndarray, f_world: np.ndarray, T: float, q_acc: float,
+                       q_gyr: float, q_bg: float, q_ba: float) -> None:
+    """P <- F P F^T + Q over T seconds; f_world is the mean world-frame specific force over T.
+    q_*: noise standard deviations (EKF2_ACC_NOISE, EKF2_GYR_NOISE, EKF2_GYR_B_NOISE, EKF2_ACC_B_NOISE)."""
+    R = quat_to_rot(x)
+    F = np.eye(N_DX)
+    F[0:3, 3:6] += np.eye(3) * T
+    fx, fy, fz = f_world[0], f_world[1], f_world[2]
+    # -[f]x T
+    F[3, 7] = fz * T
+    F[3, 8] = -fy * T
+    F[4, 6] = -fz * T
+    F[4, 8] = fx * T
+    F[5, 6] = fy * T
+    F[5, 7] = -fx * T
+    F[3:6, 12:15] = -R * T
+    F[6:9, 9:12] = -R * T
+    P[:, :] = F @ P @ F.T
+    qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
+    qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
+    for i in range(3):
+        P[3 + i, 3 + i] += qa
+        P[6 + i, 6 + i] += qg
+        P[9 + i, 9 + i] += qbg
+        P[12 + i, 12 + i] += qba
+
+
+def inject(x: np.ndarray, dx: np.ndarray) -> None:
+    """x <- x [+] dx: additive for p, v and biases; q <- exp(dtheta) (x) q."""
+    x[0:6] += dx[0:6]
+    x[10:16] += dx[9:15]
+    hx, hy, hz = 0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8]
+    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ang > 1e-12:
+        s = math.sin(ang) / ang
+        dw, ex, ey, ez = math.cos(ang), hx * s, hy * s, hz * s
+    else:
+        dw, ex, ey, ez = 1.0, hx, hy, hz
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    nw = dw * qw - ex * qx - ey * qy - ez * qz
+    nx = dw * qx + ex * qw + ey * qz - ez * qy
+    ny = dw * qy - ex * qz + ey * qw + ez * qx
+    nz = dw * qz + ex * qy - ey * qx + ez * qw
+    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+
+
+def fuse_direct(x: np.ndarray, P: np.ndarray, i: int, innov: float, r_var: float, gate: float) -> float:
+    """Scalar update of error-state element i with innovation `innov` (measurement minus prediction) and
+    measurement variance r_var. Returns the test ratio; fused only when it is <= 1 (else the state is left)."""
+    s = P[i, i] + r_var
+    ratio = innov * innov / (gate * gate * s)
+    if ratio > 1.0:
+        return ratio
+    k = P[:, i] / s
+    row = P[i, :].copy()
+    P -= np.outer(k, row)
+    # keep P symmetric and its diagonal positive
+    P[:, :] = 0.5 * (P + P.T)
+    inject(x, k * innov)
+    return ratio
+
+
+def heading_innovation(x: np.ndarray, mx: float, my: float, mz: float, declination_rad: float) -> float:
+    """Magnetic heading innovation (rad) about world z: the body-frame field rotated by the estimated
+    attitude should point to magnetic north, which is `declination_rad` east of true north."""
+    R = quat_to_rot(x)
+    ex = R[0, 0] * mx + R[0, 1] * my + R[0, 2] * mz
+    ny = R[1, 0] * mx + R[1, 1] * my + R[1, 2] * mz
+    seen = math.atan2(ny, ex)  # ENU angle of the field's horizontal part, from east
+    expected = 0.5 * math.pi - declination_rad
+    return math.remainder(expected - seen, 2.0 * math.pi)
