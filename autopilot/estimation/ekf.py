@@ -120,7 +120,7 @@ class EkfEstimator:
         if not self.aligned:
             return "ekf2 not aligned (tilt/heading alignment in progress)" if self.t_last_imu > -1e8 \
                 else "ekf2 missing IMU data"
-        if not self.gps_in_use:
+        if not self.gps_in_use or self._gps_stopped:
             return f"ekf2 GPS checks failed: {self.gps_fail_reason}"
         return ""
 

@@ -152,7 +152,8 @@ class CommandService:
         if cmd.p1 == 1.0:
             if not force:
                 if not self.s.estimator_ok():
-                    return TEMP_REJECTED, "arming refused: estimator not aligned yet"
+                    why = self.s.sim.estimator.status()["reason"] or "estimator not aligned yet"
+                    return TEMP_REJECTED, f"arming refused: {why}"
                 if self.s.battery.charge_state >= 3:
                     return DENIED, "arming refused: battery critical"
             return self._result(ap.arm(force=force), "arming")

@@ -15,6 +15,7 @@ import time
 
 from sitl.mavlink import frames
 from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService, autopilot_version_msg
+from sitl.mavlink.failure import FailureService
 from sitl.mavlink.heartbeat_modes import (
     available_modes,
     current_mode,
@@ -25,6 +26,7 @@ from sitl.mavlink.heartbeat_modes import (
 from sitl.mavlink.links import MAV_COMP_ID, MAV_SYS_ID, Link, mavlink
 from sitl.mavlink.missions import MissionService
 from sitl.mavlink.params import ParamService
+from sitl.mavlink.sensor_streams import SensorStreams
 from sitl.mavlink.telemetry import TelemetryService
 
 M = mavlink
@@ -52,6 +54,8 @@ class MavlinkServer:
         self.params_service = ParamService(self)
         self.commands = CommandService(self)
         self.telemetry = TelemetryService(self)
+        SensorStreams(self)  # raw sensors, ESTIMATOR_STATUS, sensor/AHRS health
+        FailureService(self)  # MAV_CMD_INJECT_FAILURE
         self.dispatch = {
             "HEARTBEAT": self._heartbeat_in,
             "COMMAND_LONG": self.commands.handle, "COMMAND_INT": self.commands.handle,
@@ -125,7 +129,7 @@ class MavlinkServer:
         return int(self.sim.t_s * 1000) & 0xFFFFFFFF
 
     def estimator_ok(self) -> bool:
-        return self.sim.t_s >= ESTIMATOR_ALIGN_S and self.ap.last_reading is not None
+        return self.sim.t_s >= ESTIMATOR_ALIGN_S and self.ap.last_reading is not None and self.sim.estimator.ready
 
     def landed_state(self) -> int:
         ap = self.ap
