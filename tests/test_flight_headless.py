@@ -83,7 +83,9 @@ def test_cli_fly_writes_metrics(tmp_path):
                         "pid", "--metrics", str(out)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     m = json.loads(out.read_text())
-    assert set(m) == METRIC_KEYS and m["landed"] and m["controller"] == "pid"
+    # realistic sensing (the CLI default) adds the estimator's figures to the contract's keys
+    assert set(m) == METRIC_KEYS | {"sensors", "estimation_error"} and m["landed"] and m["controller"] == "pid"
+    assert m["sensors"] == "realistic" and set(m["estimation_error"]) >= {"position_m", "attitude_rad"}
     assert "landed" in r.stdout
 
 
