@@ -130,6 +130,26 @@ class Autopilot:
         return self.last_reading.euler_rad[2] if self.last_reading else 0.0
 
     @property
+    def landed_since_s(self) -> float | None:
+        """Sim time of the last confirmed landing since arming (None: not landed since arming)."""
+        return self._landed_since
+
+    @property
+    def mission_started(self) -> bool:
+        """A mission has been started (flying it, or climbing to its first item) and not abandoned."""
+        return self.nav is not None or self._pre_mission
+
+    def set_alignment_time(self, t_s: float) -> None:
+        """Sim time before which the estimator is not aligned (pre-arm checks fail)."""
+        self.ready_after_s = float(t_s)
+
+    def replace_plan_set(self, mission: Mission) -> None:
+        """Replace the stored geofence / rally points (the mission items unchanged; already validated)."""
+        self.mission = mission
+        if self.nav is not None:
+            self.nav.mission = mission
+
+    @property
     def in_touchdown(self) -> bool:
         """True once the landing leg's reference has reached the ground (final descent to contact)."""
         if self.mode == "MISSION" and self.nav is not None and self.nav.active:

@@ -56,7 +56,7 @@ class HeadlessTelemetry:
         sim.sinks.append(self.battery)
         link = NullLink()
         self.server = MavlinkServer(sim, [link], self.battery, recorder, 1.0, clock=lambda: sim.t_s)
-        sim.autopilot.ready_after_s = 0.0  # headless flights start at t = 0, as the paper's do
+        sim.autopilot.set_alignment_time(0.0)  # headless flights start at t = 0, as the paper's do
         for msg_id in self.server.telemetry.builders:
             link.intervals[msg_id] = LOG_INTERVALS_S.get(msg_id, -1.0)
         self.next_t = 0.0

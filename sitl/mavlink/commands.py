@@ -107,6 +107,17 @@ class CommandService:
         }
         self.counts: dict[int, int] = {}
         self._after_ack: list = []
+        server.register("COMMAND_LONG", self.handle)
+        server.register("COMMAND_INT", self.handle)
+        server.register_request(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, lambda cmd: [autopilot_version_msg()])
+
+    def register(self, command: int, handler) -> None:
+        """Another service serves this command: handler(link, cmd) -> (MAV_RESULT, reason for a refusal)."""
+        self.handlers[command] = handler
+
+    def after_ack(self, msg) -> None:
+        """Send msg right after the COMMAND_ACK of the command being handled."""
+        self._after_ack.append(msg)
 
     # ------------------------------------------------------------------ plumbing
     def handle(self, link, msg) -> None:
@@ -218,7 +229,7 @@ class CommandService:
         seq = int(cmd.p1)
         if not ap.set_mission_current(seq):
             return DENIED, f"mission current refused: no item {seq}"
-        self.s.missions._mark()
+        self.s.missions.mark_current()
         return ACCEPTED, ""
 
     def mission_start(self, link, cmd: Cmd) -> tuple[int, str]:

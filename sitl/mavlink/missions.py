@@ -87,7 +87,12 @@ class MissionService:
         self._pending_reached: list[int] = []
         self._current_dirty = False
         server.ap.listeners_reached.append(self._on_reached)
-        server.ap.listeners_mode.append(lambda _mode: self._mark())
+        server.ap.listeners_mode.append(lambda _mode: self.mark_current())
+        for t in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
+                  "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
+                  "MISSION_ACK"):
+            server.register(t, self.handle)
+        server.telemetry.register_stream(M.MAVLINK_MSG_ID_MISSION_CURRENT, self.mission_current_msg, 0.5)
 
     # ------------------------------------------------------------------ stored sets
     def items(self, mission_type: int) -> list[MissionItem]:
@@ -104,17 +109,16 @@ class MissionService:
 
                 rec.reference_path(self.s.sim.t_s, planned_path_enu(new, ap.home))
         else:
-            ap.mission = new
-            if ap.nav is not None:
-                ap.nav.mission = new
-        self._mark()
+            ap.replace_plan_set(new)
+        self.mark_current()
 
     # ------------------------------------------------------------------ progress
     def _on_reached(self, seq: int) -> None:
         self._pending_reached.append(seq)
         self._current_dirty = True
 
-    def _mark(self) -> None:
+    def mark_current(self) -> None:
+        """MISSION_CURRENT goes out on the next tick (progress or mode changed)."""
         self._current_dirty = True
 
     def current_seq(self) -> int:
@@ -129,7 +133,7 @@ class MissionService:
             return STATE_NO_MISSION
         if ap.mission_finished:
             return STATE_COMPLETE
-        started = ap.nav is not None or ap._pre_mission
+        started = ap.mission_started
         if ap.mode == "MISSION" and ap.armed:
             return STATE_ACTIVE
         if started and ap.armed and not ap.landed:
@@ -167,7 +171,7 @@ class MissionService:
             ok = self.s.ap.set_mission_current(int(msg.seq))
             if not ok:
                 self.s.statustext("warning", f"mission: no item {int(msg.seq)}")
-            self._mark()
+            self.mark_current()
             self.s.send_all(self.mission_current_msg())
         # MISSION_ACK from the ground station ends its download: nothing to do
 

@@ -53,6 +53,8 @@ class ParamService:
         self._queue: deque = deque()  # (link, index) waiting to be sent by a list request
         self.sets_accepted = 0
         self.sets_refused = 0
+        for t in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            server.register(t, self.handle)
 
     def value_msg(self, index: int):
         p = PARAM_TABLE[index]

@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 
-from sitl.mavlink import frames
-from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService, autopilot_version_msg
+from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService
 from sitl.mavlink.heartbeat_modes import (
     available_modes,
     current_mode,
@@ -24,8 +24,11 @@ from sitl.mavlink.heartbeat_modes import (
 )
 from sitl.mavlink.links import MAV_COMP_ID, MAV_SYS_ID, Link, mavlink
 from sitl.mavlink.missions import MissionService
+from sitl.mavlink.offboard import OffboardService
 from sitl.mavlink.params import ParamService
 from sitl.mavlink.telemetry import TelemetryService
+
+SERVICES: list[Callable] = []  # further services: constructors taking the server, run after the core ones
 
 M = mavlink
 ESTIMATOR_ALIGN_S = 1.0  # sim time before the estimator (and GPS) report a good 3D solution
@@ -47,24 +50,23 @@ class MavlinkServer:
         self.recorder = recorder
         self.speed = float(speed)
         self.wall = clock
-        self.ap.ready_after_s = ESTIMATOR_ALIGN_S
-        self.missions = MissionService(self)
-        self.params_service = ParamService(self)
+        self.ap.set_alignment_time(ESTIMATOR_ALIGN_S)
+        self.handlers: dict[str, list[Callable]] = {}  # message type -> the services' handlers (link, msg)
+        self.requests: dict[int, Callable] = {}  # REQUEST_MESSAGE id -> fn(cmd) -> [messages] | None
+        self._offboard_wall: float | None = None
+        self.register("HEARTBEAT", self._heartbeat_in)
+        self.register("SET_MODE", self._set_mode_msg)
+        self.register("TIMESYNC", self._timesync)
+        self.register("PING", self._ping)
+        self.register_request(M.MAVLINK_MSG_ID_AVAILABLE_MODES, self._available_modes)
+        # each service registers its own handlers, streams and requestable messages (MAVSDK-plugin style)
         self.commands = CommandService(self)
         self.telemetry = TelemetryService(self)
-        self.dispatch = {
-            "HEARTBEAT": self._heartbeat_in,
-            "COMMAND_LONG": self.commands.handle, "COMMAND_INT": self.commands.handle,
-            "PARAM_REQUEST_LIST": self.params_service.handle, "PARAM_REQUEST_READ": self.params_service.handle,
-            "PARAM_SET": self.params_service.handle,
-            "SET_MODE": self._set_mode_msg,
-            "TIMESYNC": self._timesync, "PING": self._ping,
-            "SET_POSITION_TARGET_LOCAL_NED": self._sp_local, "SET_POSITION_TARGET_GLOBAL_INT": self._sp_global,
-        }
-        for t in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
-                  "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT",
-                  "MISSION_ACK"):
-            self.dispatch[t] = self.missions.handle
+        self.missions = MissionService(self)
+        self.params_service = ParamService(self)
+        self.offboard = OffboardService(self)
+        for extra in SERVICES:
+            extra(self)
         self.handler_errors = 0
         self.load_fraction = 0.0
         self.failsafe = False
@@ -72,13 +74,25 @@ class MavlinkServer:
         self._last_armed = self.ap.armed
         self._gcs_seen_wall: float | None = None
         self._dl_lost = False
-        self._offboard_wall: float | None = None
         self._idle_since_wall: float | None = None
         self._battery_warned = 1
         self._statustext_id = 0
         self._events: list[tuple[str, str]] = []
         self.gcs: dict[int, tuple[int, int]] = {}  # link index -> (sysid, compid) of the ground station
         self.ap.listeners_event.append(lambda level, text: self._events.append((level, text)))
+
+    # ------------------------------------------------------------------ registration (services call these)
+    def register(self, msg_type: str, handler: Callable) -> None:
+        """handler(link, msg) is called for every received message of this type (several may listen)."""
+        self.handlers.setdefault(msg_type, []).append(handler)
+
+    def register_request(self, msg_id: int, fn: Callable) -> None:
+        """REQUEST_MESSAGE msg_id: fn(cmd) returns the messages to send after the ACK, or None (refused)."""
+        self.requests[msg_id] = fn
+
+    def offboard_seen(self) -> None:
+        """An offboard setpoint just arrived (restarts the offboard-loss timer)."""
+        self._offboard_wall = self.wall()
 
     # ------------------------------------------------------------------ addressing
     @staticmethod
@@ -149,19 +163,18 @@ class MavlinkServer:
 
     def requestable(self, msg_id: int, cmd) -> list | None:
         """REQUEST_MESSAGE: the messages to send after the ACK, or None (UNSUPPORTED)."""
-        if msg_id == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            return [autopilot_version_msg()]
-        if msg_id == M.MAVLINK_MSG_ID_AVAILABLE_MODES:
-            p2 = cmd.p2
-            return available_modes(0 if p2 is None or math.isnan(p2) else int(p2))
-        if msg_id == M.MAVLINK_MSG_ID_MISSION_CURRENT:
-            return [self.missions.mission_current_msg()]
-        if msg_id == M.MAVLINK_MSG_ID_PARAM_VALUE:
-            return None
+        fn = self.requests.get(msg_id)
+        if fn is not None:
+            return fn(cmd)
         if self.telemetry.streamable(msg_id):
             m = self.telemetry.message(msg_id)
             return [m] if m is not None else None
         return None
+
+    @staticmethod
+    def _available_modes(cmd) -> list | None:
+        p2 = cmd.p2
+        return available_modes(0 if p2 is None or math.isnan(p2) else int(p2))
 
     def change_mode(self, mode: str) -> tuple[int, str]:
         ap = self.ap
@@ -174,7 +187,7 @@ class MavlinkServer:
         ok, why = ap.set_mode(mode)
         if ok:
             if mode == "OFFBOARD":
-                self._offboard_wall = self.wall()
+                self.offboard_seen()
             return ACCEPTED, ""
         return DENIED, f"mode {mode} refused: {why}"
 
@@ -211,53 +224,6 @@ class MavlinkServer:
             self.send(link, M.MAVLink_ping_message(int(msg.time_usec), int(msg.seq), msg.get_srcSystem(),
                                                    msg.get_srcComponent()))
 
-    def _offboard_sp(self, pos_enu, vel_enu, mask: int, yaw: float, yaw_rate: float) -> None:
-        ap = self.ap
-        use_pos = (mask & 0b111) != 0b111
-        use_vel = (mask & 0b111000) != 0b111000
-        yaw_enu = None if (mask & 1024) or not math.isfinite(yaw) else frames.yaw_ned_to_enu(yaw)
-        rate = 0.0 if (mask & 2048) or not math.isfinite(yaw_rate) else -yaw_rate
-        vel = vel_enu if use_vel and all(math.isfinite(v) for v in vel_enu) else (0.0, 0.0, 0.0)
-        if use_pos and all(math.isfinite(v) for v in pos_enu):
-            ap.set_offboard_setpoint(pos_enu, vel, yaw_enu, rate)
-        elif use_vel:
-            ap.set_offboard_setpoint(None, vel, yaw_enu, rate)
-        else:
-            return
-        self._offboard_wall = self.wall()
-
-    def _sp_local(self, link, msg) -> None:
-        if not self.for_me(msg):
-            return
-        frame = int(msg.coordinate_frame)
-        body = frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED, M.MAV_FRAME_BODY_FRD)
-        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED) and not body:
-            return
-        pos_ned, vel_ned = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
-        if body:  # forward-right-down, turned by the current heading
-            psi = frames.yaw_enu_to_ned(self.ap.yaw)
-            c, s_ = math.cos(psi), math.sin(psi)
-            pos_ned = (c * msg.x - s_ * msg.y, s_ * msg.x + c * msg.y, msg.z)
-            vel_ned = (c * msg.vx - s_ * msg.vy, s_ * msg.vx + c * msg.vy, msg.vz)
-        pos = frames.ned_to_enu(pos_ned)
-        if frame != M.MAV_FRAME_LOCAL_NED:  # offsets from where the vehicle is
-            here = self.ap.pos
-            pos = (here[0] + pos[0], here[1] + pos[1], here[2] + pos[2])
-        self._offboard_sp(pos, frames.ned_to_enu(vel_ned), int(msg.type_mask), msg.yaw, msg.yaw_rate)
-
-    def _sp_global(self, link, msg) -> None:
-        if not self.for_me(msg):
-            return
-        frame = int(msg.coordinate_frame)
-        lat, lon = frames.e7_to_deg(int(msg.lat_int)), frames.e7_to_deg(int(msg.lon_int))
-        if math.isnan(lat) or math.isnan(lon):
-            return
-        alt = float(msg.alt)
-        e, n = self.ap.frame.horizontal_enu(lat, lon)
-        u = alt - self.ap.home[2] if frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT) else alt
-        self._offboard_sp((e, n, u), frames.ned_to_enu((msg.vx, msg.vy, msg.vz)), int(msg.type_mask), msg.yaw,
-                          msg.yaw_rate)
-
     # ------------------------------------------------------------------ the loop's two calls
     def poll(self) -> int:
         """Receive and handle everything waiting on every link. Returns the number of messages handled."""
@@ -270,16 +236,15 @@ class MavlinkServer:
                         self.recorder.mavlink(self.sim.t_s, "in", msg)
                     except Exception:  # noqa: BLE001 - logging must not take the vehicle down
                         pass
-                h = self.dispatch.get(msg.get_type())
-                if h is None:
-                    continue  # a message we do not serve: ignored quietly
-                try:
-                    h(link, msg)
-                except Exception as exc:  # noqa: BLE001 - no input may escape the receive loop
-                    self.handler_errors += 1
-                    if self.handler_errors <= MAX_LOGGED_ERRORS:
-                        print(f"sitl run: bad {msg.get_type()} from {msg.get_srcSystem()}/"
-                              f"{msg.get_srcComponent()} ignored: {type(exc).__name__}: {exc}", file=sys.stderr)
+                for h in self.handlers.get(msg.get_type(), ()):  # none: a message we do not serve, ignored
+                    try:
+                        h(link, msg)
+                    except Exception as exc:  # noqa: BLE001 - no input may escape the receive loop
+                        self.handler_errors += 1
+                        if self.handler_errors <= MAX_LOGGED_ERRORS:
+                            print(f"sitl run: bad {msg.get_type()} from {msg.get_srcSystem()}/"
+                                  f"{msg.get_srcComponent()} ignored: {type(exc).__name__}: {exc}",
+                                  file=sys.stderr)
         return n
 
     def tick(self, now: float) -> None:
@@ -301,7 +266,7 @@ class MavlinkServer:
             self._last_mode, self._last_armed = ap.mode, ap.armed
             self.send_all(self.heartbeat_msg())
             self.telemetry.reset_heartbeat(now)
-            self.missions._mark()
+            self.missions.mark_current()
             self.send_all(self.telemetry.extended_sys_state())
             self.send_all(current_mode(ap.mode))
         self.params_service.tick()
@@ -311,7 +276,7 @@ class MavlinkServer:
     def _failsafes(self, now: float) -> None:
         ap, p = self.ap, self.params
         # pre-flight auto-disarm: armed on the ground without taking off
-        if ap.armed and ap.idle_on_ground and ap.mode not in ("TAKEOFF",) and ap._landed_since is None:
+        if ap.armed and ap.idle_on_ground and ap.mode not in ("TAKEOFF",) and ap.landed_since_s is None:
             if self._idle_since_wall is None:
                 self._idle_since_wall = now
             limit = p["COM_DISARM_PRFLT"]

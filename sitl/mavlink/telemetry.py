@@ -19,27 +19,34 @@ from sitl.mavlink.links import mavlink
 WALL_RATE_CAP_HZ = 50.0
 M = mavlink
 
-# default intervals (s) of the streamed messages (mavlink-compat.md table)
-DEFAULT_INTERVALS_S: dict[int, float] = {  # a little above PX4's rates, so "at least N Hz" holds with margin
-    M.MAVLINK_MSG_ID_HEARTBEAT: 0.8,
-    M.MAVLINK_MSG_ID_SYS_STATUS: 0.8,
-    M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.8,
-    M.MAVLINK_MSG_ID_GPS_RAW_INT: 0.15,
-    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
-    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 0.1,
-    M.MAVLINK_MSG_ID_ATTITUDE: 0.05,
-    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 0.05,
-    M.MAVLINK_MSG_ID_VFR_HUD: 0.2,
-    M.MAVLINK_MSG_ID_ALTITUDE: 0.8,
-    M.MAVLINK_MSG_ID_HOME_POSITION: 1.5,
-    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.5,
-    M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5,
-    M.MAVLINK_MSG_ID_CURRENT_MODE: 1.0,
-    M.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR: 2.0,
-}
-# available on request (SET_MESSAGE_INTERVAL / REQUEST_MESSAGE), off by default
-OPTIONAL_STREAMS = (M.MAVLINK_MSG_ID_SYSTEM_TIME, M.MAVLINK_MSG_ID_HIGHRES_IMU, M.MAVLINK_MSG_ID_SCALED_IMU,
-                    M.MAVLINK_MSG_ID_ODOMETRY, M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED)
+# THE stream table: message id, builder (a TelemetryService method), default interval in s (None: off by
+# default, sent on SET_MESSAGE_INTERVAL / REQUEST_MESSAGE). Defaults are a little above PX4's rates, so "at
+# least N Hz" holds with margin. Adding a stream is one row here (and its builder), or one
+# `register_stream` call from the service that owns the message.
+STREAMS: tuple[tuple[int, str, float | None], ...] = (
+    (M.MAVLINK_MSG_ID_HEARTBEAT, "heartbeat", 0.8),
+    (M.MAVLINK_MSG_ID_SYS_STATUS, "sys_status", 0.8),
+    (M.MAVLINK_MSG_ID_BATTERY_STATUS, "battery_status", 0.8),
+    (M.MAVLINK_MSG_ID_GPS_RAW_INT, "gps_raw_int", 0.15),
+    (M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, "global_position_int", 0.1),
+    (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, "local_position_ned", 0.1),
+    (M.MAVLINK_MSG_ID_ATTITUDE, "attitude", 0.05),
+    (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, "attitude_quaternion", 0.05),
+    (M.MAVLINK_MSG_ID_VFR_HUD, "vfr_hud", 0.2),
+    (M.MAVLINK_MSG_ID_ALTITUDE, "altitude", 0.8),
+    (M.MAVLINK_MSG_ID_HOME_POSITION, "home_position", 1.5),
+    (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, "extended_sys_state", 0.5),
+    (M.MAVLINK_MSG_ID_CURRENT_MODE, "current_mode", 1.0),
+    (M.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR, "available_modes_monitor", 2.0),
+    (M.MAVLINK_MSG_ID_SYSTEM_TIME, "system_time", None),
+    (M.MAVLINK_MSG_ID_HIGHRES_IMU, "highres_imu", None),
+    (M.MAVLINK_MSG_ID_SCALED_IMU, "scaled_imu", None),
+    (M.MAVLINK_MSG_ID_ODOMETRY, "odometry", None),
+    (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, "position_target_local_ned", None),
+)
+# streams other services register (their builders live there): id -> default interval, for tools and benches
+SERVICE_STREAMS_S: dict[int, float] = {M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5}
+DEFAULT_INTERVALS_S: dict[int, float] = {i: iv for i, _, iv in STREAMS if iv is not None} | SERVICE_STREAMS_S
 
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
            | M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_AHRS
@@ -63,39 +70,28 @@ class TelemetryService:
 
     def __init__(self, server) -> None:
         self.s = server
-        self.builders: dict[int, Callable[[], object]] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: server.heartbeat_msg,
-            M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
-            M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
-            M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
-            M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
-            M.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
-            M.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
-            M.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: server.missions.mission_current_msg,
-            M.MAVLINK_MSG_ID_CURRENT_MODE: lambda: current_mode(server.ap.mode),
-            M.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR: available_modes_monitor,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
-            M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
-            M.MAVLINK_MSG_ID_SCALED_IMU: self.scaled_imu,
-            M.MAVLINK_MSG_ID_ODOMETRY: self.odometry,
-            M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: self.position_target_local_ned,
-        }
+        self.builders: dict[int, Callable[[], object]] = {}
+        self.defaults_s: dict[int, float] = {}
+        for msg_id, name, iv in STREAMS:
+            self.register_stream(msg_id, getattr(self, name), iv)
         self._next_due: dict[tuple[int, int], float] = {}
         self._cache: dict[int, object] = {}
         self._lla: tuple[float, float, float] | None = None
         self.sent: dict[int, int] = {}
 
     # ------------------------------------------------------------------ scheduling
+    def register_stream(self, msg_id: int, builder: Callable[[], object], interval_s: float | None = None) -> None:
+        """A streamed message: builder() returns it (or None to skip); interval_s its default period, None for
+        a message that is only sent on request (SET_MESSAGE_INTERVAL / REQUEST_MESSAGE)."""
+        self.builders[msg_id] = builder
+        if interval_s is not None:
+            self.defaults_s[msg_id] = float(interval_s)
+
     def interval_s(self, link, msg_id: int) -> float | None:
         """Nominal interval for this link, None when the stream is off."""
         iv = link.intervals.get(msg_id)
         if iv is None:
-            iv = DEFAULT_INTERVALS_S.get(msg_id)
+            iv = self.defaults_s.get(msg_id)
         if iv is None or iv < 0:
             return None
         return iv
@@ -178,6 +174,16 @@ class TelemetryService:
         return int(self.s.sim.t_s * 1e6)
 
     # ------------------------------------------------------------------ builders
+    def heartbeat(self):
+        return self.s.heartbeat_msg()
+
+    def current_mode(self):
+        return current_mode(self.s.ap.mode)
+
+    @staticmethod
+    def available_modes_monitor():
+        return available_modes_monitor()
+
     def sys_status(self):
         s, b = self.s, self.s.battery
         ap = s.ap
