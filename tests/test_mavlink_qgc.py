@@ -9,14 +9,19 @@ COMMAND_LONG NAV_TAKEOFF whose p7 is the altitude AMSL.
 
 from __future__ import annotations
 
+import json
 import math
 import struct
+import zlib
 
 import pytest
+from ftp_client import UdpFtp
 from vehicle_fixtures import ROOT, PyGcs, mavlink, start_vehicle
 
 from autopilot.mission.qgc import load_mission
 from autopilot.params import INT32, PARAM_TABLE
+from sitl.mavlink import extra_messages  # noqa: F401 - pymavlink decodes COMPONENT_METADATA / _INFORMATION
+from sitl.mavlink.param_pack import crc32_part, unpack_params
 
 M = mavlink
 PLAN = ROOT / "missions" / "ecuador_manta_closed.plan"
@@ -70,10 +75,10 @@ def test_identity_and_version(qgc):
     major, minor, patch = ver.flight_sw_version >> 24, (ver.flight_sw_version >> 16) & 0xFF, \
         (ver.flight_sw_version >> 8) & 0xFF
     assert (major, minor, patch) >= (1, 4, 1)
-    # what QGC asks next: each answered (UNSUPPORTED is an answer) within its timeout
-    for msg_id in (397, 395):  # COMPONENT_METADATA, COMPONENT_INFORMATION
+    # what QGC asks next: each answered within its timeout
+    for msg_id in (397, 395):  # COMPONENT_METADATA, COMPONENT_INFORMATION (its fallback)
         ack = qgc.command_long(M.MAV_CMD_REQUEST_MESSAGE, msg_id, 0)
-        assert ack is not None and ack.result == M.MAV_RESULT_UNSUPPORTED, msg_id
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, msg_id
     ack = qgc.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AVAILABLE_MODES, 0)
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
     modes = {}
@@ -105,6 +110,8 @@ def test_full_parameter_list(qgc):
     counts = set()
     end_wait = 3.0  # QGC re-requests what is missing after 3 s of silence
     got = qgc.wait("PARAM_VALUE", end_wait)
+    assert got.param_id == "_HASH_CHECK" and got.param_type == M.MAV_PARAM_TYPE_UINT32  # PX4: the hash first
+    got = qgc.wait("PARAM_VALUE", end_wait)
     while got is not None:
         counts.add(got.param_count)
         assert got.param_index not in seen, f"index {got.param_index} twice"
@@ -129,6 +136,84 @@ def test_full_parameter_list(qgc):
     qgc.send(M.MAVLink_param_set_message(1, 1, b"RTL_RETURN_ALT", 22.5, M.MAV_PARAM_TYPE_REAL32))
     m = qgc.wait("PARAM_VALUE", QGC_CMD_TIMEOUT_S, lambda x: x.param_id == "RTL_RETURN_ALT")
     assert m.param_value == 22.5 and m.param_type == M.MAV_PARAM_TYPE_REAL32
+
+
+def qgc_cache_hash(cache: dict[str, bytes]) -> int:
+    """QGC's ParamHashCheckStateMachine::_computeCacheHash: CRC-32 over name and value bytes, names sorted."""
+    crc = 0
+    for name in sorted(cache):
+        crc = crc32_part(name.encode(), crc)
+        crc = crc32_part(cache[name], crc)
+    return crc
+
+
+def param_list(qgc) -> tuple[int, dict[str, bytes]]:
+    """PARAM_REQUEST_LIST as QGC sends it: (the _HASH_CHECK value that comes first, {name: 4 value bytes})."""
+    qgc.send(M.MAVLink_param_request_list_message(1, 1))
+    first = qgc.wait("PARAM_VALUE", 3.0)
+    assert first is not None and first.param_id == "_HASH_CHECK" and first.param_index == 65535
+    cache: dict[str, bytes] = {}
+    while len(cache) < len(PARAM_TABLE):
+        m = qgc.wait("PARAM_VALUE", 3.0)
+        assert m is not None, f"{len(cache)} of {len(PARAM_TABLE)} parameters"
+        cache[m.param_id] = struct.pack("<f", m.param_value)
+    return struct.unpack("<I", struct.pack("<f", first.param_value))[0], cache
+
+
+def test_connect_with_ftp_metadata_and_param_hash(qgc):
+    """QGC 5's connect: COMPONENT_METADATA, general.json and parameter metadata over FTP (CRCs as in
+    general.json), param.pck over FTP, the parameter list opened by _HASH_CHECK; on the second connect the
+    hash matches the cache, so QGC sends PARAM_SET _HASH_CHECK (no answer); a changed value changes the hash."""
+    ftp = UdpFtp(qgc)
+    ack = qgc.command_long(M.MAV_CMD_REQUEST_MESSAGE, 397)
+    assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    meta = qgc.wait("COMPONENT_METADATA", QGC_CMD_TIMEOUT_S)
+    assert meta is not None and meta.uri.startswith("mftp://")
+    general = ftp.download(meta.uri[len("mftp://"):])
+    assert zlib.crc32(general) == meta.file_crc
+    types = {t["type"]: t for t in json.loads(general)["metadataTypes"]}
+    params_json = ftp.download(types[1]["uri"][len("mftp://"):])
+    assert zlib.crc32(params_json) == types[1]["fileCrc"]
+    described = {p["name"]: p for p in json.loads(params_json)["parameters"]}
+    assert described["MIS_TAKEOFF_ALT"]["units"] == "m"
+    pck = unpack_params(ftp.download("@PARAM/param.pck"))
+    # first connect: the full list, which QGC caches
+    hash1, cache = param_list(qgc)
+    assert set(cache) == {p.name for p in PARAM_TABLE} == set(pck) == set(described)
+    assert qgc_cache_hash(cache) == hash1
+    for p in PARAM_TABLE:  # param.pck holds the values the list has
+        want = struct.pack("<i", pck[p.name]) if p.type == INT32 else struct.pack("<f", pck[p.name])
+        assert cache[p.name] == want, p.name
+    # second connect: the hash check passes; QGC stops the stream
+    hash2, _ = param_list(qgc)
+    assert hash2 == qgc_cache_hash(cache)
+    qgc.send(M.MAVLink_param_set_message(1, 1, b"_HASH_CHECK", struct.unpack("<f", struct.pack("<I", hash2))[0],
+                                         M.MAV_PARAM_TYPE_UINT32))
+    assert qgc.wait(("PARAM_VALUE", "PARAM_ERROR"), 0.5, lambda m: m.param_id == "_HASH_CHECK") is None
+    qgc.send(M.MAVLink_param_request_read_message(1, 1, b"_HASH_CHECK", -1))
+    m = qgc.wait("PARAM_VALUE", QGC_CMD_TIMEOUT_S, lambda x: x.param_id == "_HASH_CHECK")
+    assert struct.unpack("<I", struct.pack("<f", m.param_value))[0] == hash2
+    # a changed parameter: the cache no longer matches
+    qgc.send(M.MAVLink_param_set_message(1, 1, b"RTL_DESCEND_ALT", 6.5, M.MAV_PARAM_TYPE_REAL32))
+    assert qgc.wait("PARAM_VALUE", QGC_CMD_TIMEOUT_S, lambda x: x.param_id == "RTL_DESCEND_ALT") is not None
+    qgc.send(M.MAVLink_param_request_read_message(1, 1, b"_HASH_CHECK", -1))
+    m = qgc.wait("PARAM_VALUE", QGC_CMD_TIMEOUT_S, lambda x: x.param_id == "_HASH_CHECK")
+    assert struct.unpack("<I", struct.pack("<f", m.param_value))[0] != hash2
+
+
+def test_log_list_and_download(qgc):
+    """QGC's log download: LOG_REQUEST_LIST (0, 0xFFFF) -> LOG_ENTRY per log, LOG_REQUEST_DATA -> LOG_DATA."""
+    qgc.send(M.MAVLink_log_request_list_message(1, 1, 0, 0xFFFF))
+    e = qgc.wait("LOG_ENTRY", QGC_CMD_TIMEOUT_S)
+    assert e is not None and e.num_logs >= 1 and e.last_log_num == e.num_logs - 1
+    qgc.send(M.MAVLink_log_request_data_message(1, 1, e.id, 0, 900))
+    got = bytearray()
+    while len(got) < 900:
+        d = qgc.wait("LOG_DATA", 2.0, lambda m: m.id == e.id)
+        assert d is not None and d.ofs == len(got)
+        got += bytes(d.data[:d.count])
+    assert got[:8] == b"\x89MCAP0\r\n"  # the vehicle's own MCAP log
+    qgc.send(M.MAVLink_log_request_end_message(1, 1))
 
 
 @pytest.mark.parametrize("mission_type", [0, 1, 2])

@@ -5,6 +5,10 @@ order), paced a few per loop tick. PARAM_REQUEST_READ works by name (index -1) a
 checked (known name, the parameter's own type, range) and answered with a PARAM_VALUE echo of the value now
 held: the new value when accepted, the unchanged one (plus PARAM_ERROR) when refused. INT32 values travel
 bytewise in the float field (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), as PX4 does.
+
+PX4's cache check: a list request starts with `_HASH_CHECK` (index -1, UINT32, the hash of all values; see
+param_pack.py), a list request while one is under way restarts it without the hash, PARAM_SET `_HASH_CHECK`
+(the ground station's cache matched) stops the list, and PARAM_REQUEST_READ `_HASH_CHECK` answers the hash.
 """
 
 from __future__ import annotations
@@ -15,11 +19,13 @@ from collections import deque
 
 from autopilot.params import INT32, PARAM_TABLE, PARAMS_BY_NAME
 from sitl.mavlink.links import mavlink
+from sitl.mavlink.param_pack import HASH_PARAM, param_hash
 
 M = mavlink
 TYPE_OF = {INT32: M.MAV_PARAM_TYPE_INT32}
 INDEX_OF = {p.name: i for i, p in enumerate(PARAM_TABLE)}
 LIST_PER_TICK = 25
+HASH_INDEX = -1  # the queue's marker for the _HASH_CHECK value that opens a list
 
 
 def encode_value(ptype: str, value: float | int) -> float:
@@ -61,18 +67,29 @@ class ParamService:
         return M.MAVLink_param_value_message(p.name.encode(), encode_value(p.type, self.store[p.name]),
                                              mav_type(p.type), len(PARAM_TABLE), index)
 
+    def hash_msg(self):
+        wire = struct.unpack("<f", struct.pack("<I", param_hash(self.store)))[0]
+        return M.MAVLink_param_value_message(HASH_PARAM.encode(), wire, M.MAV_PARAM_TYPE_UINT32, len(PARAM_TABLE),
+                                             65535)  # index -1 as uint16
+
     def handle(self, link, msg) -> None:
         t = msg.get_type()
         if t == "PARAM_REQUEST_LIST":
             if not self.s.for_me(msg):
                 return
-            # a fresh list request supersedes one in progress on the same link
+            # a fresh list request supersedes one in progress on the same link; PX4 then skips the hash
+            busy = any(item[0] is link for item in self._queue)
             self._queue = deque(item for item in self._queue if item[0] is not link)
+            if not busy:
+                self._queue.append((link, HASH_INDEX))
             self._queue.extend((link, i) for i in range(len(PARAM_TABLE)))
         elif t == "PARAM_REQUEST_READ":
             if not self.s.for_me(msg):
                 return
             idx = int(msg.param_index)
+            if idx < 0 and _name(msg.param_id) == HASH_PARAM:
+                self.s.send(link, self.hash_msg())
+                return
             if idx < 0:
                 idx = INDEX_OF.get(_name(msg.param_id), -1)
             if 0 <= idx < len(PARAM_TABLE):
@@ -85,6 +102,9 @@ class ParamService:
 
     def _set(self, link, msg) -> None:
         name = _name(msg.param_id)
+        if name == HASH_PARAM:  # the ground station's cache matched: stop the list, no answer (PX4)
+            self._queue = deque(item for item in self._queue if item[0] is not link)
+            return
         idx = INDEX_OF.get(name)
         if idx is None:
             self.sets_refused += 1
@@ -123,7 +143,7 @@ class ParamService:
     def tick(self) -> None:
         for _ in range(min(LIST_PER_TICK, len(self._queue))):
             link, idx = self._queue.popleft()
-            self.s.send(link, self.value_msg(idx))
+            self.s.send(link, self.hash_msg() if idx == HASH_INDEX else self.value_msg(idx))
 
     @property
     def busy(self) -> bool:

@@ -15,6 +15,9 @@ import time
 from collections.abc import Callable
 
 from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService
+from sitl.mavlink.flight_logs import LogService
+from sitl.mavlink.ftp import FtpService
+from sitl.mavlink.ftp_tree import VirtualTree
 from sitl.mavlink.heartbeat_modes import (
     available_modes,
     current_mode,
@@ -23,8 +26,10 @@ from sitl.mavlink.heartbeat_modes import (
     mode_from_main_sub,
 )
 from sitl.mavlink.links import MAV_COMP_ID, MAV_SYS_ID, Link, mavlink
+from sitl.mavlink.metadata import MetadataService
 from sitl.mavlink.missions import MissionService
 from sitl.mavlink.offboard import OffboardService
+from sitl.mavlink.param_pack import pack_params
 from sitl.mavlink.params import ParamService
 from sitl.mavlink.telemetry import TelemetryService
 
@@ -53,6 +58,7 @@ class MavlinkServer:
         self.ap.set_alignment_time(ESTIMATOR_ALIGN_S)
         self.handlers: dict[str, list[Callable]] = {}  # message type -> the services' handlers (link, msg)
         self.requests: dict[int, Callable] = {}  # REQUEST_MESSAGE id -> fn(cmd) -> [messages] | None
+        self.tickers: list[Callable[[float], None]] = []  # the services' periodic work, fn(wall now)
         self._offboard_wall: float | None = None
         self.register("HEARTBEAT", self._heartbeat_in)
         self.register("SET_MODE", self._set_mode_msg)
@@ -65,6 +71,11 @@ class MavlinkServer:
         self.missions = MissionService(self)
         self.params_service = ParamService(self)
         self.offboard = OffboardService(self)
+        self.ftp = FtpService(self, VirtualTree())
+        self.metadata = MetadataService(self, self.ftp.tree)
+        self.logs = LogService(self)
+        self.ftp.tree.mount("fs/microsd/log", self.logs.directory)
+        self.ftp.tree.add_file("@PARAM/param.pck", lambda: pack_params(self.params))
         for extra in SERVICES:
             extra(self)
         self.handler_errors = 0
@@ -89,6 +100,10 @@ class MavlinkServer:
     def register_request(self, msg_id: int, fn: Callable) -> None:
         """REQUEST_MESSAGE msg_id: fn(cmd) returns the messages to send after the ACK, or None (refused)."""
         self.requests[msg_id] = fn
+
+    def register_tick(self, fn: Callable[[float], None]) -> None:
+        """fn(now) runs on every tick after the physics caught up (now: the server's wall clock)."""
+        self.tickers.append(fn)
 
     def offboard_seen(self) -> None:
         """An offboard setpoint just arrived (restarts the offboard-loss timer)."""
@@ -271,6 +286,8 @@ class MavlinkServer:
             self.send_all(current_mode(ap.mode))
         self.params_service.tick()
         self.missions.tick(now)
+        for fn in self.tickers:
+            fn(now)
         self.telemetry.tick(now)
 
     def _failsafes(self, now: float) -> None:
