@@ -6,7 +6,8 @@ schemas are decoded with the foxglove_schemas_protobuf classes, JSON channels wi
 
 :func:`sample_records` rebuilds the FlightSample series (one dict per sample, FlightSample field names) from
 the four JSON topics the vehicle's recorder writes with a shared log_time: exact, since floats are written by
-repr. SAMPLE_FIELDS below mirrors sitl.recorder.SAMPLE_TOPICS (tests check the two agree).
+repr. Topics and fields come from the one log schema, logformat.schema (a wire contract importing nothing of
+the project; see docs/logging.md).
 """
 
 from __future__ import annotations
@@ -22,25 +23,12 @@ from typing import Any
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-# topic -> {FlightSample field: JSON key}
-SAMPLE_FIELDS: dict[str, dict[str, str]] = {
-    "/truth/state": {
-        "t_s": "t_s", "pos_m": "pos_m", "vel_mps": "vel_mps", "quat": "quat", "euler_rad": "euler_rad",
-        "omega_radps": "omega_radps", "lla": "lla", "on_ground": "on_ground",
-    },
-    "/reference/setpoint": {
-        "ref_pos_m": "ref_pos_m", "ref_vel_mps": "ref_vel_mps", "ref_acc_mps2": "ref_acc_mps2",
-        "ref_yaw_rad": "ref_yaw_rad", "att_sp_rad": "att_sp_rad", "stage": "stage", "leg": "leg",
-        "heading_rad": "heading_rad", "mode": "mode", "armed": "armed", "in_mission": "in_mission",
-    },
-    "/wind": {"wind_mps": "velocity_mps", "wind_force_n": "force_n"},
-    "/control": {"u": "u", "rotor_radps": "rotor_radps", "rotor_cmd_radps": "rotor_cmd_radps",
-                 "internals": "internals"},
-}
-_FLOAT_FIELDS = {"t_s", "ref_yaw_rad", "heading_rad"}
-_TUPLE_FIELDS = {"pos_m", "vel_mps", "quat", "euler_rad", "omega_radps", "lla", "ref_pos_m", "ref_vel_mps",
-                 "ref_acc_mps2", "att_sp_rad", "wind_mps", "wind_force_n", "u", "rotor_radps",
-                 "rotor_cmd_radps"}
+from logformat.schema import FLOAT, FLOAT_KINDS, SAMPLE_TOPICS
+
+# topic -> {FlightSample field: JSON key}, from the one schema (only the fields that carry a sample attribute)
+_CARRIED: dict[str, dict[str, tuple[str, str]]] = {
+    t.topic: {f.attr: (f.key, f.kind) for f in t.fields if f.attr is not None} for t in SAMPLE_TOPICS}
+_REQUIRED = [t.topic for t in SAMPLE_TOPICS if not t.optional]
 
 
 class LogReadError(Exception):
@@ -174,42 +162,42 @@ def parse_metadata(record: dict[str, str] | None) -> dict[str, Any]:
     return out
 
 
-def _fix(name: str, value: Any) -> Any:
+def _fix(kind: str, value: Any) -> Any:
     # numbers may come back as ints (the recorder prints floats with %.17g: 10.0 -> 10): same value as float
-    if name in _TUPLE_FIELDS:
-        return tuple(math.nan if v is None else float(v) for v in value)
-    if name in _FLOAT_FIELDS:
+    if kind == FLOAT:
         return math.nan if value is None else float(value)
+    if kind in FLOAT_KINDS:
+        return tuple(math.nan if v is None else float(v) for v in value)
     return value
 
 
 def sample_records(log: FlightLog) -> list[dict[str, Any]]:
     """FlightSample-like dicts (field names as in sitl.sample.FlightSample, tuples for vectors, NaN where the
-    log has null), one per sample present on all four sample topics, in log-time order."""
+    log has null), one per sample present on all required sample topics, in log-time order. Fields of an
+    optional topic (logformat.schema) are present only in the samples that have it."""
     by_topic: dict[str, dict[int, list[dict]]] = {}
-    for topic in SAMPLE_FIELDS:
+    for topic in _CARRIED:
         slots: dict[int, list[dict]] = {}
         for m in log.messages(topic):
             if isinstance(m.data, dict):
                 slots.setdefault(m.log_time_ns, []).append(m.data)
         by_topic[topic] = slots
-    first = by_topic["/truth/state"]
+    first_topic = _REQUIRED[0]
+    first = by_topic[first_topic]
     records: list[dict[str, Any]] = []
     for t_ns in sorted(first):
-        for k, state in enumerate(first[t_ns]):
-            parts = [state]
-            for topic in ("/reference/setpoint", "/wind", "/control"):
-                group = by_topic[topic].get(t_ns, [])
-                if k >= len(group):
-                    break
-                parts.append(group[k])
-            if len(parts) != 4:
-                continue
+        for k in range(len(first[t_ns])):
             rec: dict[str, Any] = {}
             try:
-                for part, fields in zip(parts, SAMPLE_FIELDS.values(), strict=True):
-                    for name, key in fields.items():
-                        rec[name] = _fix(name, part[key])
+                for topic, fields in _CARRIED.items():
+                    group = by_topic[topic].get(t_ns, [])
+                    if k >= len(group):
+                        if topic in _REQUIRED:
+                            raise KeyError(topic)
+                        continue
+                    part = group[k]
+                    for name, (key, kind) in fields.items():
+                        rec[name] = _fix(kind, part[key])
             except (KeyError, TypeError):
                 continue
             records.append(rec)
@@ -218,4 +206,4 @@ def sample_records(log: FlightLog) -> list[dict[str, Any]]:
 
 def is_vehicle_log(log: FlightLog) -> bool:
     """True when the log carries the vehicle's sample topics (a `sitl fly/run --log` file)."""
-    return all(log.messages(t) for t in SAMPLE_FIELDS)
+    return all(log.messages(t) for t in _REQUIRED)

@@ -20,8 +20,8 @@ from typing import Any
 
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.writer import CompressionType, Writer
 
-from sitl.recorder import ChunkedMcapWriter
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample
 
 
@@ -93,7 +93,8 @@ def recover_log(src: str, dst: str) -> dict:
     t_max = 0
     epoch_ns: int | None = None
     with open(dst, "wb") as out:
-        w = ChunkedMcapWriter(out, library="coastal-sitl log recover")
+        w = Writer(out, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        w.start(profile="", library="coastal-sitl log recover")
         schema_map: dict[int, int] = {}
         channel_map: dict[int, int] = {}
         channel_topic: dict[int, str] = {}
@@ -128,7 +129,7 @@ def recover_log(src: str, dst: str) -> dict:
                 t_min = rec.log_time if t_min is None else min(t_min, rec.log_time)
                 t_max = max(t_max, rec.log_time)
             elif isinstance(rec, Metadata):
-                w.finish_chunk()
+                w.flush()
                 w.add_metadata(rec.name, dict(rec.metadata))
                 metadata_names.append(rec.name)
                 if rec.name == "run_config" and "log_start_epoch_ns" in rec.metadata:
@@ -137,7 +138,7 @@ def recover_log(src: str, dst: str) -> dict:
                     except ValueError:
                         pass
             elif isinstance(rec, Attachment):
-                w.finish_chunk()
+                w.flush()
                 w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
                 attachment_names.append(rec.name)
 
@@ -146,7 +147,7 @@ def recover_log(src: str, dst: str) -> dict:
         for rec in records:
             handle(rec)
         if not state.complete:
-            w.finish_chunk()
+            w.flush()
             w.add_metadata("recovery", {"source": os.path.basename(src),
                                         "stop_reason": state.stop_reason or "end of file before footer"})
         w.finish()

@@ -11,9 +11,10 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs_scripts.mcap_read import SAMPLE_FIELDS, parse_metadata, read_log, sample_records
+from gcs_scripts.mcap_read import parse_metadata, read_log, sample_records
+from logformat import schema as log_schema
 from sitl.log_tools import synthetic_samples
-from sitl.recorder import SAMPLE_TOPICS, McapRecorder, dumps
+from sitl.recorder import McapRecorder, dumps
 from sitl.sample import FlightSample
 
 EPOCH_NS = 1_700_000_000_000_000_000
@@ -54,11 +55,16 @@ def flight(tmp_path_factory):
     return path, samples, summary
 
 
-def test_every_flight_sample_field_has_a_topic_on_both_sides():
+def test_the_schema_carries_every_flight_sample_field_once():
     names = {f.name for f in dataclasses.fields(FlightSample)}
-    written = [n for fields in SAMPLE_TOPICS.values() for n in fields]
-    assert sorted(written) == sorted(names)  # each field once
-    assert SAMPLE_FIELDS == SAMPLE_TOPICS  # the ground side's mirror agrees
+    assert sorted(log_schema.sample_fields()) == sorted(names)
+
+
+def test_the_log_has_exactly_the_schemas_topics(flight):
+    with open(flight[0], "rb") as f:
+        summary = make_reader(f).get_summary()
+    topics = {c.topic for c in summary.channels.values() if not c.topic.startswith("/mavlink/")}
+    assert topics == {t.topic for t in log_schema.SAMPLE_TOPICS} | {t.topic for t in log_schema.PROTO_TOPICS}
 
 
 def test_schemas_and_encodings(flight):

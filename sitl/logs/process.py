@@ -1,0 +1,207 @@
+"""The log writer in a child process: the flight process only pickles the samples' fields and pipes them.
+
+Encoding and writing (sitl.logs.writer) cost 20-40 us a sample; handing the fields over costs ~3 us. The
+child's lifetime is tied to the pipe: if the flight process dies, even by SIGKILL, the child still finishes
+the file with what it was sent (the summary then says log_incomplete). The child ignores SIGINT/SIGTERM.
+
+Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
+m(avlink), f(lush), l(ive server), c(lose).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import operator
+import os
+import pickle
+import struct
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+from sitl.logs.encode import clean, mavlink_schema
+from sitl.logs.writer import LEVELS, DirectMcapRecorder, default_epoch_ns
+from sitl.sample import FlightSample
+
+_FIELDS = tuple(f.name for f in dataclasses.fields(FlightSample))
+_GET_FIELDS = operator.attrgetter(*_FIELDS)
+_INTERNALS = _FIELDS.index("internals")
+_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+class ProcessRecorder:
+    """SampleSink that hands the flight to a writer process (see the module docstring).
+
+    Samples go in batches of ``batch_samples`` or every ``batch_wall_s`` of wall time. ``path=None``: no file
+    (a live server only). Options go to :class:`DirectMcapRecorder` in the child.
+    """
+
+    def __init__(self, path: str | None, metadata: dict, home_lla: tuple[float, float, float],
+                 start_epoch_ns: int | None = None, *, batch_samples: int = 50, batch_wall_s: float = 0.1,
+                 **options: Any) -> None:
+        self.path = None if path is None else str(path)
+        self.start_epoch_ns = int(start_epoch_ns if start_epoch_ns is not None else default_epoch_ns())
+        self.failed: str | None = None  # set when the writer process stopped early
+        self._closed = False
+        self._batch = max(1, int(batch_samples))
+        self._batch_wall_s = float(batch_wall_s)
+        self._pending: list[tuple[str, Any]] = []
+        self._lock = threading.Lock()
+        self._mav_schema_sent: set[tuple[str, str]] = set()
+        if self.path is not None:
+            with open(self.path, "wb"):  # errors (bad folder, permissions) surface here, in the caller
+                pass
+        env = dict(os.environ)
+        env["PYTHONPATH"] = _ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", "from sitl.logs.process import writer_main; writer_main()"],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, cwd=_ROOT)
+        try:  # room for ~2000 samples in the pipe, so a briefly busy writer does not stall the flight
+            import fcntl
+
+            fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except (ImportError, OSError, AttributeError):
+            pass
+        init = {"path": self.path, "metadata": clean(dict(metadata)),
+                "home_lla": tuple(float(v) for v in home_lla), "start_epoch_ns": self.start_epoch_ns,
+                "options": options}
+        self._last_send = time.monotonic()
+        self._send_frame([("init", init)])
+
+    def _send_frame(self, items: list[tuple[str, Any]]) -> None:
+        if self.failed is not None or self._proc.stdin is None:
+            return
+        data = pickle.dumps(items, protocol=pickle.HIGHEST_PROTOCOL)
+        try:
+            self._proc.stdin.write(struct.pack("<I", len(data)) + data)
+            self._proc.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError):
+            self.failed = f"the log writer stopped (exit {self._proc.poll()}); {self.path} ends here"
+            print(f"sitl: warning: {self.failed}", file=sys.stderr)
+
+    def _queue(self, kind: str, payload: Any, now: bool = False) -> None:
+        if self._closed:
+            return
+        with self._lock:
+            self._pending.append((kind, payload))
+            if now or len(self._pending) >= self._batch or time.monotonic() - self._last_send >= self._batch_wall_s:
+                items, self._pending = self._pending, []
+                self._last_send = time.monotonic()
+                self._send_frame(items)
+
+    # ------------------------------------------------------------------------------------------- SampleSink
+    def on_sample(self, s: FlightSample) -> None:
+        fields = _GET_FIELDS(s)
+        if fields[_INTERNALS]:  # the controller may reuse its dict: keep this sample's values
+            fields = (*fields[:_INTERNALS], dict(fields[_INTERNALS]), *fields[_INTERNALS + 1:])
+        self._queue("s", fields)
+
+    def on_event(self, t_s: float, level: str, text: str) -> None:
+        urgent = LEVELS.get(str(level).lower(), 0) >= LEVELS["error"]
+        self._queue("e", (float(t_s), str(level), str(text)), now=urgent)
+
+    def reference_path(self, t_s: float, poses: list[tuple[float, float, float, float]]) -> None:
+        """The planned trajectory (ENU x, y, z, yaw rad), written when it changes."""
+        self._queue("p", (float(t_s), [tuple(float(v) for v in p) for p in poses]))
+
+    def mavlink(self, t_s: float, direction: str, msg: Any) -> None:
+        """A MAVLink message sent ('out') or received ('in') by the vehicle, as JSON of msg.to_dict()."""
+        if direction not in ("in", "out"):
+            raise ValueError(f"mavlink direction must be 'in' or 'out', not {direction!r}")
+        name = msg.get_type()
+        key = (direction, name)
+        schema = None
+        if key not in self._mav_schema_sent:
+            schema = mavlink_schema(msg)
+            self._mav_schema_sent.add(key)
+        self._queue("m", (float(t_s), direction, name, msg.to_dict(), schema))
+
+    def start_live(self, host: str, port: int, scene: dict | None = None) -> None:
+        """Serve the flight over the Foxglove WebSocket protocol from the writer process."""
+        self._queue("l", (str(host), int(port), scene), now=True)
+
+    def flush(self) -> None:
+        """Everything so far to the file's OS buffers (asynchronously, by the writer)."""
+        self._queue("f", None, now=True)
+
+    def close(self, summary: dict | None = None, timeout_s: float = 120.0) -> None:
+        """Finish the log (see DirectMcapRecorder.close); waits for the writer process. Idempotent.
+        If the writer failed, ``self.failed`` says so (and stderr had a warning)."""
+        if self._closed:
+            return
+        self._queue("c", clean(dict(summary or {})), now=True)
+        self._closed = True
+        proc = self._proc
+        try:
+            proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            rc = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait(timeout=10)
+        if rc != 0 and self.failed is None:
+            self.failed = f"the log writer exited with status {rc}; {self.path} may be incomplete"
+            print(f"sitl: warning: {self.failed}", file=sys.stderr)
+
+    def __enter__(self) -> ProcessRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _read_exact(stream: Any, n: int) -> bytes | None:
+    data = stream.read(n)
+    return data if data is not None and len(data) == n else None
+
+
+def writer_main() -> None:
+    """The writer process: frames on stdin until the pipe ends; then the file is finished."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    inp = sys.stdin.buffer
+    rec: Any = None
+    path = "?"
+    try:
+        while True:
+            head = _read_exact(inp, 4)
+            data = None if head is None else _read_exact(inp, struct.unpack("<I", head)[0])
+            if data is None:
+                break
+            for kind, payload in pickle.loads(data):
+                if kind == "s":
+                    rec.on_sample(FlightSample(*payload))
+                elif kind == "e":
+                    rec.on_event(*payload)
+                elif kind == "m":
+                    rec.mavlink_dict(*payload)
+                elif kind == "p":
+                    rec.reference_path(*payload)
+                elif kind == "f":
+                    rec.flush()
+                elif kind == "l":
+                    host, port, scene = payload
+                    rec.start_live(host, port, scene)
+                elif kind == "c":
+                    rec.close(payload)
+                    return
+                elif kind == "init":
+                    path = str(payload["path"])
+                    rec = DirectMcapRecorder(payload["path"], payload["metadata"], payload["home_lla"],
+                                             payload["start_epoch_ns"], **payload["options"])
+        if rec is not None:  # the flight process went away without closing: finish what we have
+            rec.close({"log_incomplete": "the flight process ended without closing the log"})
+    except Exception as exc:  # keep what was written readable, say why in one line
+        print(f"sitl log writer: error: {path}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        if rec is not None:
+            try:
+                rec.flush()
+            except Exception:
+                pass
+        sys.exit(1)
