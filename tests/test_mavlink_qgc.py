@@ -41,6 +41,10 @@ def qgc(tmp_path_factory):
     try:
         hb = gcs.connect(15.0)
         assert hb is not None, v.output()
+        # QGC arms once the vehicle reports ready (PREARM_CHECK healthy: the estimator has aligned); each test
+        # may be the first on its xdist worker
+        ready = gcs.wait("SYS_STATUS", 10.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
+        assert ready is not None, v.output()
         gcs.vehicle = v
         yield gcs
     finally:
