@@ -12,6 +12,11 @@ entered once the vehicle's first HEARTBEAT (MAVLink 2, sysid 1, compid 1) has ar
 (read with a plain socket that is closed again before your client binds it). On exit the vehicle gets
 SIGINT (it finishes its log), then SIGTERM and SIGKILL if it does not stop in time.
 
+A bad radio between your code and the vehicle: `link_faults={"loss": 0.1, "latency_ms": 80, "jitter_ms": 30,
+"duplicate": 0.02, "reorder": 0.02, "bandwidth_bps": 57600, "outage_s": 3, "outage_every_s": 60,
+"radio": True}` with `link_seed=N` (the `sitl run --link-*` options; a value may be "in=0.1,out=0.2" for one
+direction each), on both links or, with `link_faults_on="mavsdk"` / `"pymavlink"`, on one.
+
 Standard library only, so it costs nothing to import (the pytest plugin loads it in every test run).
 """
 
@@ -147,6 +152,27 @@ def _tail(path: Path, lines: int = 15) -> str:
     return "\n".join(text.strip().splitlines()[-lines:])
 
 
+def link_fault_args(link_faults: dict | None, link_seed: int | None, ports: Sequence[int] = ()) -> list[str]:
+    """`sitl run --link-*` arguments for a faults dict (keys: the option names without `--link-`, with `_`)."""
+    args: list[str] = []
+    scope = "" if not ports else None
+    for key, value in (link_faults or {}).items():
+        flag = "--link-" + str(key).replace("_", "-")
+        targets = [""] if scope == "" else [f"{p}:" for p in ports]
+        if key == "radio":
+            if value:
+                args += [flag] if scope == "" else [a for p in ports for a in (flag, str(p))]
+            continue
+        if key == "seed":
+            args += ["--link-seed", str(int(value))]
+            continue
+        for t in targets:
+            args += [flag, f"{t}{value}"]
+    if link_seed is not None:
+        args += ["--link-seed", str(int(link_seed))]
+    return args
+
+
 def sitl_run_command(plan: str | os.PathLike | None, wind: str, speed: float, controller: str | None, seed: int,
                      home: tuple[float, float, float] | str | None, log_path: str | os.PathLike | None,
                      links: Sequence[str], extra_args: Sequence[str] = ()) -> list[str]:
@@ -172,6 +198,7 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
             seed: int = 0, home: tuple[float, float, float] | str | None = None,
             log_path: str | os.PathLike | None = None, extra_args: Sequence[str] = (),
             startup_timeout_s: float = 30, stop_timeout_s: float = 15, cwd: str | os.PathLike | None = None,
+            link_faults: dict | None = None, link_seed: int | None = None, link_faults_on: str = "both",
             ) -> Iterator[SitlVehicle]:
     """Run `sitl run` for the duration of a `with` block (see the module docstring).
 
@@ -179,7 +206,8 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
     speed: wall-clock factor (10 = ten times real time); controller: "pid" | "pid-mpc" (None: the vehicle's
     default); home: (lat, lon, alt AMSL) or "LAT,LON,ALT"; log_path: MCAP log to write; extra_args: more
     `sitl run` arguments (log_path None: the log goes to a temporary file, deleted on exit, unless the
-    environment has SITL_KEEP_OUTPUT set). Raises VehicleStartError (with the vehicle's last output) if no
+    environment has SITL_KEEP_OUTPUT set); link_faults / link_seed / link_faults_on: a bad radio (see the
+    module docstring). Raises VehicleStartError (with the vehicle's last output) if no
     heartbeat arrives within startup_timeout_s.
     """
     tmp_log_dir = None
@@ -188,7 +216,11 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
         log_path = Path(tmp_log_dir) / "flight.mcap"
     mavsdk_port, pymavlink_port = free_udp_ports(2)
     links = [f"udpout:127.0.0.1:{mavsdk_port}", f"udpout:127.0.0.1:{pymavlink_port}"]
-    cmd = sitl_run_command(plan, wind, speed, controller, seed, home, log_path, links, extra_args)
+    on = {"both": (), "mavsdk": (mavsdk_port,), "pymavlink": (pymavlink_port,)}.get(link_faults_on)
+    if on is None:
+        raise ValueError(f"link_faults_on={link_faults_on!r}: expected 'both', 'mavsdk' or 'pymavlink'")
+    faults = link_fault_args(link_faults, link_seed, on)
+    cmd = sitl_run_command(plan, wind, speed, controller, seed, home, log_path, links, [*faults, *extra_args])
     if log_path is not None:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     out_fd, out_name = tempfile.mkstemp(prefix="sitl-run-", suffix=".out")

@@ -46,6 +46,11 @@ def add_run_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds of sim time (default: run until interrupted)")
     p.add_argument("--quiet", action="store_true", help="print only the connection lines and errors")
+    p.add_argument("--require-signing", action="store_true",
+                   help="insist on MAVLink 2 signing (needs --signing-key): unsigned traffic is ignored on every link")
+    from sitl.mavlink.linkfaults import add_link_fault_args
+
+    add_link_fault_args(p)
     return p
 
 
@@ -149,6 +154,8 @@ def run_vehicle_command(args) -> int:
         specs = [parse_url(u) for u in (args.mavlink or DEFAULT_LINKS)]
     except LinkError as exc:
         raise CliError(str(exc)) from None
+    fault_plan = link_fault_plan(args)
+    exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
     sim = build_simulation(args, params)
     battery = Battery(sim.params)
@@ -156,7 +163,7 @@ def run_vehicle_command(args) -> int:
     links: list = []
     try:
         for i, spec in enumerate(specs):
-            links.append(Link(spec, i, key))
+            links.append(Link(spec, i, key, fault_plan.for_port(spec.port)))
     except LinkError as exc:
         for link in links:
             link.close()
@@ -170,6 +177,7 @@ def run_vehicle_command(args) -> int:
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     _forward_solver_interrupts(stop)
     _announce(sim, specs, args, log_path, key is not None)
+    _announce_links(links, exposed)
     stats = {}
     try:
         stats = run_loop(sim, server, args.speed, stop, args.duration)
@@ -201,6 +209,34 @@ def _announce(sim, specs, args, log_path: str, signed: bool) -> None:
             how += f" (QGroundControl: UDP port {spec.port})"
         print(f"  {how}   [vehicle {spec.mode}:{spec.host}:{spec.port}]", flush=True)
     print(f"  log: {log_path}", flush=True)
+
+
+def link_fault_plan(args):
+    from sitl.mavlink.linkfaults import LinkFaultError, plan_from_args
+
+    try:
+        return plan_from_args(args)
+    except LinkFaultError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _announce_links(links, exposed: list[str]) -> None:
+    for link in links:
+        if link.injector is not None:
+            print(f"  link faults on {link.spec.mode}:{link.spec.host}:{link.spec.port}: "
+                  f"{link.injector.faults.describe()}", flush=True)
+    for line in exposed:
+        print(line, file=sys.stderr, flush=True)
+
+
+def exposure_warnings(specs, signed: bool, require_signing: bool) -> list[str]:
+    """One line per link reachable from the network (not loopback). --require-signing needs a key."""
+    from sitl.mavlink.exposure import exposure_lines
+
+    try:
+        return exposure_lines(specs, signed, require_signing)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
 
 
 def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = None,
@@ -239,7 +275,8 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
         elapsed = clock() - start_wall
         server.load_fraction = busy_s / elapsed if elapsed > 0 else 0.0
         t = clock()
-        wait = min(TICK_S - (t - now), server.telemetry.next_deadline() - t)
+        wait = min(TICK_S - (t - now), server.telemetry.next_deadline() - t,
+                   min(link.next_due() for link in server.links) - t)
         if wait > 0:
             try:
                 select.select(fds, [], [], wait)

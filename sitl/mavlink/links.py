@@ -7,6 +7,8 @@ station listening there, and reads replies on the same socket: PX4 SITL's conven
 
 Every frame goes out as MAVLink 2 from sysid 1, compid 1. Each datagram is parsed on its own, so a truncated
 or hostile datagram can never poison the next one; whatever fails to parse is counted, never raised.
+A link may carry a fault injector (sitl/mavlink/linkfaults.py): datagrams then pass through its two pipes,
+which `receive()` drains on every poll of the loop.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ class _Sink:
 class Link:
     """One UDP MAVLink link with its own sequence numbers, signing state, message intervals and peers."""
 
-    def __init__(self, spec: LinkSpec, index: int = 0, signing_key: bytes | None = None) -> None:
+    def __init__(self, spec: LinkSpec, index: int = 0, signing_key: bytes | None = None, faults=None) -> None:
         self.spec = spec
         self.index = index
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -122,12 +124,27 @@ class Link:
         self.unknown_frames = 0
         self.last_rx_wall: float | None = None
         self.send_errors = 0
+        self.injector = None
+        if faults is not None:
+            from sitl.mavlink.linkfaults import Injector
+
+            self.injector = Injector(faults, index, time.monotonic())
 
     # ------------------------------------------------------------------ io
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def _write(self, buf: bytes) -> None:
+        inj = self.injector
+        if inj is not None:
+            now = time.monotonic()
+            inj.out.push(bytes(buf), len(buf), now)
+            for b in inj.out.pop_due(now):
+                self._sendto(b)
+            return
+        self._sendto(buf)
+
+    def _sendto(self, buf: bytes) -> None:
         try:
             if self.dest is not None:
                 self.sock.sendto(buf, self.dest)
@@ -149,44 +166,71 @@ class Link:
     def receive(self, max_datagrams: int = 256) -> list:
         """Read every waiting datagram; return the messages that parsed (bad ones are counted)."""
         out: list = []
-        mav = self.mav
+        inj = self.injector
+        if inj is None:
+            for _ in range(max_datagrams):
+                got = self._recv()
+                if got is None:
+                    break
+                if got:
+                    self._parse(got[0], got[1], time.monotonic(), out)
+            return out
+        now = time.monotonic()
+        for b in inj.out.pop_due(now):  # the downlink's delayed datagrams
+            self._sendto(b)
         for _ in range(max_datagrams):
-            try:
-                data, addr = self.sock.recvfrom(UDP_MAX)
-            except (BlockingIOError, InterruptedError):
+            got = self._recv()
+            if got is None:
                 break
-            except OSError:  # e.g. ICMP port unreachable reported on the socket
-                continue
-            now = time.monotonic()
-            if self.dest is None:
-                self.clients[addr] = now
-            self.last_rx_wall = now
-            try:
-                msgs = mav.parse_buffer(data) or []
-            except Exception:  # noqa: BLE001 - hostile input must never escape
-                msgs = []
-                self.bad_frames += 1
-            # one datagram, one parse: drop any partial frame left behind
-            mav.buf = bytearray()
-            mav.buf_index = 0
-            mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-            mav.have_prefix_error = False
-            for m in msgs:
-                if m is None:
-                    continue
-                mid = m.get_msgId()
-                if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:  # a message id we do not know: ignored quietly
-                    self.unknown_frames += 1
-                    continue
-                if mid < 0:  # MAVLink_bad_data (bad CRC, bad signature, bad prefix)
-                    self.bad_frames += 1
-                    continue
-                if self.signed and not getattr(m, "_signed", False):  # belt and braces: pymavlink rejects these
-                    self.bad_frames += 1
-                    continue
-                self.rx_frames += 1
-                out.append(m)
+            if got:
+                inj.inb.push(got, len(got[0]), now)
+        for data, addr in inj.inb.pop_due(now):
+            self._parse(data, addr, now, out)
         return out
+
+    def _recv(self):
+        """(data, addr), () for a datagram-level error, None when nothing waits."""
+        try:
+            return self.sock.recvfrom(UDP_MAX)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:  # e.g. ICMP port unreachable reported on the socket
+            return ()
+
+    def next_due(self) -> float:
+        """Wall time (time.monotonic) at which the injector has something to deliver; inf without one."""
+        return self.injector.next_due() if self.injector is not None else float("inf")
+
+    def _parse(self, data: bytes, addr, now: float, out: list) -> None:
+        mav = self.mav
+        if self.dest is None:
+            self.clients[addr] = now
+        self.last_rx_wall = now
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - hostile input must never escape
+            msgs = []
+            self.bad_frames += 1
+        # one datagram, one parse: drop any partial frame left behind
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        for m in msgs:
+            if m is None:
+                continue
+            mid = m.get_msgId()
+            if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:  # a message id we do not know: ignored quietly
+                self.unknown_frames += 1
+                continue
+            if mid < 0:  # MAVLink_bad_data (bad CRC, bad signature, bad prefix)
+                self.bad_frames += 1
+                continue
+            if self.signed and not getattr(m, "_signed", False):  # belt and braces: pymavlink rejects these
+                self.bad_frames += 1
+                continue
+            self.rx_frames += 1
+            out.append(m)
 
     def close(self) -> None:
         try:

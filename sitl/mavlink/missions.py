@@ -1,8 +1,16 @@
 """The mission microservice for the three mission types (0 mission, 1 geofence, 2 rally points).
 
-Upload: MISSION_COUNT -> MISSION_REQUEST_INT for seq 0..n-1 (re-requested on a wall-clock timeout, since
-MAVSDK never resends an item on its own) -> MISSION_ITEM_INT -> MISSION_ACK with the mission_type. The
-received items are validated (autopilot.mission.model.validate_items) and replace the stored set only when
+Upload: MISSION_COUNT -> MISSION_REQUEST_INT for seq 0..n-1 -> MISSION_ITEM_INT -> MISSION_ACK with the
+mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requests the item it needs on its
+own wall-clock timeout (RETRY_S, longer when the measured round trip is: MAVSDK never resends an item by
+itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence
+from it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no
+extra request either: each one would spend the client's retry budget); a MISSION_COUNT from the same sender
+starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it is a
+client that gave up and restarted). Beyond PX4: the final MISSION_ACK is repeated
+(ACK_REPEAT_S) until the sender starts something else, because MAVSDK does not resend the last item when that
+ACK is lost (it would time out); like PX4 a duplicate of the last item is answered with the ACK again.
+The received items are validated (autopilot.mission.model.validate_items) and replace the stored set only when
 the transfer is complete and valid; anything else leaves the good mission in place. Items are stored exactly
 as received (NaNs included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
 
@@ -28,8 +36,10 @@ from sitl.mavlink import frames
 from sitl.mavlink.links import mavlink
 
 M = mavlink
-RETRY_S = 0.25  # wall time before re-requesting an item (QGC's own item timeout)
-MAX_RETRIES = 8
+RETRY_S = 0.25  # wall time before re-requesting an item (PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT)
+RETRY_MAX_S = 0.45  # never slower than this: MAVSDK counts a retry per 0.5 s without a request
+PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
+ACK_REPEAT_S = (0.25, 0.5, 1.0)  # the final ACK again, this long after the first, unless the sender moved on
 MAX_ITEMS = 10000
 TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
 TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "geofence", MISSION_TYPE_RALLY: "rally points"}
@@ -55,6 +65,8 @@ class Upload:
     started_wall: float
     items: list[MissionItem] = field(default_factory=list)
     last_request_wall: float = 0.0
+    first_request_wall: float = 0.0  # of the current item
+    last_rx_wall: float = 0.0  # the sender last heard (a mission message of this transfer)
     retries: int = 0
 
     @property
@@ -78,10 +90,28 @@ def error_code(message: str) -> int:
     return FIELD_ERRORS.get(m.group(1), M.MAV_MISSION_INVALID) if m else M.MAV_MISSION_INVALID
 
 
+@dataclass
+class Finished:
+    """The last upload's final ACK, repeated until the sender moves on (ACK_REPEAT_S)."""
+
+    link: object
+    sysid: int
+    compid: int
+    mission_type: int
+    count: int
+    result: int
+    wall: float
+    repeats: int = 0
+
+
 class MissionService:
     def __init__(self, server) -> None:
         self.s = server
         self.upload: Upload | None = None
+        self.finished: Finished | None = None
+        self.rtt_s = 0.0  # EWMA of request -> item on first requests (the link's round trip)
+        self.rerequests = 0
+        self.duplicates_ignored = 0
         self.uploads_accepted = 0
         self.uploads_refused = 0
         self._pending_reached: list[int] = []
@@ -148,6 +178,15 @@ class MissionService:
         t = msg.get_type()
         if not self.s.for_me(msg):
             return
+        fin = self.finished
+        if fin is not None and fin.link is link and fin.sysid == msg.get_srcSystem() \
+                and fin.compid == msg.get_srcComponent():
+            if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.seq) == fin.count - 1 \
+                    and int(msg.mission_type) == fin.mission_type and self.upload is None:
+                self._send_final_ack(fin)  # the last item again: our ACK was lost (PX4 does the same)
+                return
+            if t != "MISSION_ACK":
+                self.finished = None  # the sender has moved on: no more repeats
         if t == "MISSION_COUNT":
             self._count(link, msg)
         elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -195,11 +234,20 @@ class MissionService:
             self._replace(mt, [])
             self._ack(link, msg, M.MAV_MISSION_ACCEPTED, mt)
             return
-        self.upload = Upload(link, msg.get_srcSystem(), msg.get_srcComponent(), mt, count, now)
+        self.upload = Upload(link, msg.get_srcSystem(), msg.get_srcComponent(), mt, count, now, last_rx_wall=now)
         self._request_next(now)
 
-    def _request_next(self, now: float) -> None:
+    def retry_s(self) -> float:
+        return min(max(RETRY_S, 1.5 * self.rtt_s + 0.02), RETRY_MAX_S)
+
+    def _request_next(self, now: float, first: bool = True) -> None:
         up = self.upload
+        if first:
+            up.first_request_wall = now
+            up.retries = 0
+        else:
+            up.retries += 1
+            self.rerequests += 1
         up.last_request_wall = now
         self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, up.next_seq,
                                                                   up.mission_type))
@@ -214,15 +262,17 @@ class MissionService:
         if mt != up.mission_type:
             self.upload = None
             self.uploads_refused += 1
-            self._ack(link, msg, M.MAV_MISSION_INVALID_SEQUENCE, up.mission_type)
+            self._final(up, M.MAV_MISSION_INVALID_SEQUENCE, now)
             return
+        up.last_rx_wall = now
         seq = int(msg.seq)
         if seq != up.next_seq:
-            if now - up.last_request_wall >= RETRY_S * 0.5:
-                self._request_next(now)  # out of order or a duplicate: ask again for the one we need
+            self.duplicates_ignored += 1  # a duplicate, late or reordered item: the retry timer asks again
             return
+        if up.retries == 0:
+            rtt = now - up.first_request_wall
+            self.rtt_s = rtt if self.rtt_s == 0.0 else 0.8 * self.rtt_s + 0.2 * rtt
         up.items.append(item_from_msg(msg))
-        up.retries = 0
         if up.next_seq < up.count:
             self._request_next(now)
             return
@@ -235,17 +285,24 @@ class MissionService:
             warnings = validate_items(up.items, mt, source=f"{TYPE_NAMES[mt]} upload", require_nonempty=False)
         except PlanError as exc:
             self.uploads_refused += 1
-            self._ack(link, msg, error_code(str(exc)), mt)
+            self._final(up, error_code(str(exc)), self.s.wall())
             self.s.statustext("error", str(exc))
             return
         self._replace(mt, up.items)
         self.uploads_accepted += 1
-        self._ack(link, msg, M.MAV_MISSION_ACCEPTED, mt)
+        self._final(up, M.MAV_MISSION_ACCEPTED, self.s.wall())
         self.s.statustext("info", f"{TYPE_NAMES[mt]}: {len(up.items)} items accepted")
         for w in warnings[:5]:
             self.s.statustext("warning", w)
         if mt == MISSION_TYPE_MISSION:
             self.s.send_all(self.mission_current_msg())
+
+    def _final(self, up: Upload, result: int, now: float) -> None:
+        self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now)
+        self._send_final_ack(self.finished)
+
+    def _send_final_ack(self, fin: Finished) -> None:
+        self.s.send(fin.link, M.MAVLink_mission_ack_message(fin.sysid, fin.compid, fin.result, fin.mission_type))
 
     def _request(self, link, msg, as_int: bool) -> None:
         mt, seq = int(msg.mission_type), int(msg.seq)
@@ -287,18 +344,19 @@ class MissionService:
     # ------------------------------------------------------------------ periodic
     def tick(self, now: float) -> None:
         up = self.upload
-        if up is not None and now - up.last_request_wall >= RETRY_S:
-            if up.retries >= MAX_RETRIES:
-                self.upload = None
-                self.uploads_refused += 1
-                self.s.send(up.link, M.MAVLink_mission_ack_message(up.sysid, up.compid,
-                                                                  M.MAV_MISSION_OPERATION_CANCELLED,
-                                                                  up.mission_type))
-                self.s.statustext("warning", f"{TYPE_NAMES[up.mission_type]} upload timed out at item "
-                                             f"{up.next_seq}; kept the previous one")
-            else:
-                up.retries += 1
-                self._request_next(now)
+        if up is not None and now - up.last_rx_wall > PROTOCOL_TIMEOUT_S:
+            self.upload = None
+            self.uploads_refused += 1
+            self.s.send(up.link, M.MAVLink_mission_ack_message(up.sysid, up.compid, M.MAV_MISSION_OPERATION_CANCELLED,
+                                                              up.mission_type))
+            self.s.statustext("warning", f"{TYPE_NAMES[up.mission_type]} upload timed out at item "
+                                         f"{up.next_seq}; kept the previous one")
+        elif up is not None and now - up.last_request_wall >= self.retry_s():
+            self._request_next(now, first=False)
+        fin = self.finished
+        if fin is not None and fin.repeats < len(ACK_REPEAT_S) and now - fin.wall >= ACK_REPEAT_S[fin.repeats]:
+            fin.repeats += 1
+            self._send_final_ack(fin)
         if self._pending_reached:
             for seq in self._pending_reached:
                 self.s.send_all(M.MAVLink_mission_item_reached_message(seq))

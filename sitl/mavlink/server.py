@@ -307,6 +307,10 @@ class MavlinkServer:
         self.params_service.tick()
         self.missions.tick(now)
         self.telemetry.tick(now)
+        for link in self.links:  # radio-like links (sitl/mavlink/linkfaults.py) report their radio
+            status = link.injector.radio_status_due(now) if link.injector is not None else None
+            if status is not None:
+                self.send(link, M.MAVLink_radio_status_message(*status))
 
     def _failsafes(self, now: float) -> None:
         ap, p = self.ap, self.params
