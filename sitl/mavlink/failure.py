@@ -18,7 +18,7 @@ M = mavlink
 class FailureService:
     def __init__(self, server) -> None:
         self.s = server
-        server.commands.handlers[M.MAV_CMD_INJECT_FAILURE] = self.inject
+        server.commands.register(M.MAV_CMD_INJECT_FAILURE, self.inject)
 
     def inject(self, link, cmd) -> tuple[int, str]:
         vals = (cmd.p1, cmd.p2, cmd.p3)

@@ -33,9 +33,9 @@ class SensorStreams:
         self._gps_raw_ideal = tel.builders[M.MAVLINK_MSG_ID_GPS_RAW_INT]
         self._highres_ideal = tel.builders[M.MAVLINK_MSG_ID_HIGHRES_IMU]
         self._scaled_ideal = tel.builders[M.MAVLINK_MSG_ID_SCALED_IMU]
-        tel.builders[M.MAVLINK_MSG_ID_SYS_STATUS] = self.sys_status
-        tel.builders[M.MAVLINK_MSG_ID_ESTIMATOR_STATUS] = self.estimator_status
-        tel.builders[M.MAVLINK_MSG_ID_SCALED_PRESSURE] = self.scaled_pressure
+        tel.builders[M.MAVLINK_MSG_ID_SYS_STATUS] = self.sys_status  # wraps the core one (health bits)
+        tel.register_stream(M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, self.estimator_status, 1.0)
+        tel.register_stream(M.MAVLINK_MSG_ID_SCALED_PRESSURE, self.scaled_pressure, None)
         if self.realistic:
             tel.builders[M.MAVLINK_MSG_ID_GPS_RAW_INT] = self.gps_raw_int
             tel.builders[M.MAVLINK_MSG_ID_HIGHRES_IMU] = self.highres_imu
