@@ -114,6 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     text = render(main_res, abl, extra, a)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(text, encoding="utf-8")
+    from results_sensing import run as sensing_run
+    from results_sensing import section as sensing_section
+    from results_sensing import write as sensing_write
+
+    n_sensing = min(a.seeds, 3)  # the realistic-sensing tables (benchmarks/results_sensing.py)
+    sensing_write(sensing_section(sensing_run(n_sensing, a.workers), n_sensing, a.workers), a.out)
     if a.json:
         dump = {"main": {w: {c: [r["metrics"] for r in v[c]] for c in CONTROLLERS} for w, v in main_res.items()},
                 "ablation": {f"{w} | {n}": [r["metrics"] for r in v] for (w, n), v in abl.items()},

@@ -40,16 +40,20 @@ def add_compare_subparser(subparsers) -> None:
     p.add_argument("--quiet", action="store_true", help="do not print the report")
 
 
-def fly_one(plan: str, wind: str, controller: str, seed: int, params: dict, dt_s: float = 0.001) -> dict:
-    """One headless flight: {"metrics": ..., "track": {"t", "pos", "ref"}} (track: in-mission samples)."""
+def fly_one(plan: str, wind: str, controller: str, seed: int, params: dict, dt_s: float = 0.001,
+            sensors: str = "ideal", faults: tuple[str, ...] = ()) -> dict:
+    """One headless flight: {"metrics": ..., "track": {"t", "pos", "ref"}} (track: in-mission samples).
+    `sensors` ideal (the paper's assumption) | realistic; `faults`: `--inject` strings (T:UNIT:TYPE)."""
     from autopilot.mission.qgc import load_mission
+    from sitl.faults import parse_inject
     from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics
 
     p = dict(params)
     if controller == "pid":
         p.setdefault("CTRL_TYPE", 0)
     cfg = SimConfig(mission=load_mission(plan), wind=wind, controller=controller, seed=seed, dt_s=dt_s,
-                    params=p, mission_name=Path(plan).name)
+                    params=p, mission_name=Path(plan).name, sensors=sensors,
+                    faults=[parse_inject(text) for text in faults])
     sim = Simulation(cfg)
     col = SampleCollector()
     sim.sinks.append(col)
