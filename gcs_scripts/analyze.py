@@ -425,8 +425,8 @@ def _write_index(out_dir: str, log_path: str, kind: str, metrics: dict[str, Any]
     return ["index.md", "index.html"]
 
 
-def analyze(log_path: str, out_dir: str) -> dict[str, Any]:
-    """Analyse a vehicle or ground-station log into ``out_dir``; returns
+def analyze(log_path: str, out_dir: str, ulog: str | None = None) -> dict[str, Any]:
+    """Analyse a vehicle or ground-station log into ``out_dir`` (and a PX4 ULog at ``ulog``); returns
     {"kind": "vehicle"|"ground", "metrics": {...}, "files": [...], "samples": int, "complete": bool}."""
     try:
         log = read_log(log_path)
@@ -443,7 +443,13 @@ def analyze(log_path: str, out_dir: str) -> dict[str, Any]:
         _vehicle_outputs(log, records, out_dir, files)
         n = len(records)
         extra: dict[str, Any] = {}
+        if ulog:
+            from gcs_scripts.ulog_export import export_ulog
+
+            extra["ulog"] = export_ulog(log, records, ulog)
     else:
+        if ulog:
+            raise AnalyzeError(f"{log_path}: --ulog needs a vehicle log (sitl fly/run --log); this is a ground log")
         kind = "ground"
         extra = _ground_outputs(log, out_dir, files)
         if not files:
@@ -468,6 +474,7 @@ def add_analyze_subparser(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser("analyze", help="metrics, figures, CSV and a summary page from an MCAP log")
     p.add_argument("log", metavar="LOG.mcap")
     p.add_argument("--out", metavar="DIR", default=None, help="output folder (default: LOG-analysis)")
+    p.add_argument("--ulog", metavar="OUT.ulg", default=None, help="also write the flight as a PX4 ULog")
     p.set_defaults(func=run_analyze)
     return p
 
@@ -476,7 +483,7 @@ def run_analyze(args: argparse.Namespace) -> int:
     """Run `gcs analyze`; returns the exit code (0 ok, 2 bad input)."""
     out = args.out or os.path.splitext(args.log)[0] + "-analysis"
     try:
-        result = analyze(args.log, out)
+        result = analyze(args.log, out, ulog=getattr(args, "ulog", None))
     except AnalyzeError as exc:
         print(f"gcs analyze: error: {exc}", file=sys.stderr)
         return 2

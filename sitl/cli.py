@@ -39,6 +39,8 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
                    help="set a parameter from the table (repeatable; see `sitl params`)")
     p.add_argument("--params", metavar="FILE", help="parameter file: NAME VALUE per line (or a QGC export)")
     p.add_argument("--log", metavar="OUT.mcap", help="write an MCAP flight log")
+    p.add_argument("--ulog", nargs="?", const="", metavar="OUT.ulg",
+                   help="also write a PX4 ULog (no file name: next to the --log file, suffix .ulg)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -128,10 +130,10 @@ def cmd_fly(args) -> int:
     sim.sinks.append(collector)
     recorder = None
     on_chunk = None
-    if args.log:
+    if args.log or args.ulog is not None:
         from sitl.headless_mavlink import HeadlessTelemetry
 
-        recorder = open_recorder(args.log, sim, args.plan)
+        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog)
         sim.sinks.append(recorder)
         on_chunk = HeadlessTelemetry(sim, recorder).tick  # the MAVLink a vehicle would have sent, logged
     try:
@@ -156,16 +158,27 @@ def mission_lands(mission) -> bool:
     return any(it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) for it in mission.items)
 
 
-def open_recorder(path: str, sim, plan_path: str):
+def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None):
+    """The flight's log writer: MCAP at ``path`` (None: none), ULog at ``ulog`` ("": next to ``path``)."""
     try:
         from sitl.recorder import McapRecorder
     except ImportError:
         raise CliError("--log: the MCAP recorder is not available in this build") from None
     from autopilot.mission.path import planned_path_enu
+    from sitl.logs.ulog_sink import default_ulog_path
     from sitl.run_config import run_metadata
 
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    rec = McapRecorder(path, run_metadata(sim, plan_path), sim.home)
+    if ulog == "":
+        if not path:
+            raise CliError("--ulog without a file name needs --log (the ULog goes next to the MCAP log)")
+        ulog = default_ulog_path(path)
+    for out in (path, ulog):
+        if out:
+            Path(out).parent.mkdir(parents=True, exist_ok=True)
+    try:
+        rec = McapRecorder(path, run_metadata(sim, plan_path), sim.home, ulog=ulog or None)
+    except OSError as exc:
+        raise CliError(f"{path}: cannot write: {exc.strerror}") from None
     if sim.cfg.mission is not None:
         rec.reference_path(0.0, planned_path_enu(sim.cfg.mission, sim.home))
     return rec

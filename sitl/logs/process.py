@@ -50,9 +50,10 @@ class ProcessRecorder:
         self._pending: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
         self._mav_schema_sent: set[tuple[str, str]] = set()
-        if self.path is not None:
-            with open(self.path, "wb"):  # errors (bad folder, permissions) surface here, in the caller
-                pass
+        for out in (self.path, options.get("ulog")):
+            if out:
+                with open(out, "wb"):  # errors (bad folder, permissions) surface here, in the caller
+                    pass
         env = dict(os.environ)
         env["PYTHONPATH"] = _ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self._proc = subprocess.Popen(

@@ -71,7 +71,7 @@ class DirectMcapRecorder:
     def __init__(self, path: str | None, metadata: dict, home_lla: tuple[float, float, float],
                  start_epoch_ns: int | None = None, *, chunk_size: int = 256 * 1024,
                  flush_wall_s: float = 0.5, pose_every: int | None = None, tf_every: int | None = None,
-                 gps_every: int | None = None) -> None:
+                 gps_every: int | None = None, ulog: str | None = None) -> None:
         self.path = None if path is None else str(path)
         self.start_epoch_ns = int(start_epoch_ns if start_epoch_ns is not None else default_epoch_ns())
         self.home_lla = tuple(float(v) for v in home_lla)
@@ -119,7 +119,13 @@ class DirectMcapRecorder:
                                 position_covariance_type=LocationFix.PositionCovarianceType.UNKNOWN)
         self._log_pose, self._log_tf = self.ch["/truth/pose"].log, self.ch["/tf"].log
         self._log_gps = self.ch["/truth/gps"].log
-        self.extra_sinks: list[Any] = []  # objects with on_sample(s, t_ns) (the live scene)
+        # objects with on_sample(s, t_ns), on_path(poses), on_event(t_s, level, text),
+        # on_mavlink(t_s, direction, name, data), flush(), close(): the ULog export, the live server
+        self.extra_sinks: list[Any] = []
+        if ulog:
+            from sitl.logs.ulog_sink import UlogSink
+
+            self.extra_sinks.append(UlogSink(ulog, meta, self.home_lla, SAMPLE_RATE_HZ))
 
     def channel(self, topic: str, encoding: str, schema_name: str, schema_data: bytes) -> Any:
         schema_enc = "protobuf" if encoding == "protobuf" else "jsonschema"
@@ -140,8 +146,11 @@ class DirectMcapRecorder:
 
     def flush(self) -> None:
         """Finish the chunk in progress and hand everything to the OS (survives SIGKILL of this process)."""
-        if not self._closed and self._mcap is not None:
-            self._mcap.flush()
+        if not self._closed:
+            if self._mcap is not None:
+                self._mcap.flush()
+            for sink in self.extra_sinks:
+                sink.flush()
         self._last_flush = time.monotonic()
 
     # ------------------------------------------------------------------------------------------- SampleSink
@@ -191,6 +200,8 @@ class DirectMcapRecorder:
         m = Log(level=lvl, message=str(text), name="sitl")
         m.timestamp.seconds, m.timestamp.nanos = divmod(t_ns, 1_000_000_000)
         self.ch["/events"].log(m.SerializeToString(), log_time=t_ns)
+        for sink in self.extra_sinks:
+            sink.on_event(t_s, level, text)
         if lvl >= Log.ERROR:
             self.flush()
 
@@ -231,6 +242,8 @@ class DirectMcapRecorder:
             ch = self._mav_ch[key] = self.channel(MAVLINK_TOPIC.format(direction=direction, name=name), "json",
                                                   sname, schema or json_schema(sname))
         ch.log(dumps(data), log_time=self.log_time_ns(t_s))
+        for sink in self.extra_sinks:
+            sink.on_mavlink(t_s, direction, name, data)
 
     def close(self, summary: dict | None = None) -> None:
         """Finish the log: metadata record "summary" (and attachment summary.json) with the run's summary
@@ -238,8 +251,8 @@ class DirectMcapRecorder:
         if self._closed:
             return
         self._closed = True
-        if self.live is not None:
-            self.live.stop()
+        for sink in self.extra_sinks:
+            sink.close()
         if self._mcap is None:
             return
         full = dict(summary or {})
