@@ -5,7 +5,8 @@
   gcs download OUT.plan                     the vehicle's mission, fence and rally points as a QGC plan
   gcs watch [--once | --duration S]         live state table
   gcs params list | get NAME | set NAME VALUE
-  gcs record OUT.mcap [--duration S]        log what the ground station receives
+  gcs record OUT.mcap [--duration S] [--tlog OUT.tlog]   log what the ground station receives
+  gcs tlog SRC DST                          MCAP /mavlink/* topics <-> QGC telemetry log (gcs_scripts/tlog.py)
   gcs analyze LOG.mcap --out DIR            figures, metrics and CSV from a log (gcs_scripts/analyze.py)
 
 Errors are one line on stderr with a distinct exit code (gcs_scripts/errors.py), never a traceback.
@@ -114,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("out", metavar="OUT.mcap")
     _add_link_args(rec, COMMAND_TIMEOUT_S, "seconds to wait for the vehicle (default 15)")
     rec.add_argument("--duration", type=_positive, metavar="S", help="stop after S seconds (default: Ctrl-C)")
+    rec.add_argument("--tlog", metavar="OUT.tlog", help="also write a QGroundControl telemetry log")
+    tl = sub.add_parser("tlog", help="convert an MCAP log's /mavlink/* topics to a .tlog, or a .tlog to MCAP")
+    tl.add_argument("src", metavar="SRC", help="LOG.mcap or IN.tlog")
+    tl.add_argument("dst", metavar="DST", help="OUT.tlog or OUT.mcap")
 
     try:
         from gcs_scripts.analyze import add_analyze_subparser
@@ -212,7 +217,28 @@ async def cmd_params(args: argparse.Namespace) -> int:
 async def cmd_record(args: argparse.Namespace) -> int:
     from gcs_scripts.record import record
 
-    return await _with_link(args, args.timeout, lambda link: record(link, args.out, args.duration))
+    return await _with_link(args, args.timeout,
+                            lambda link: record(link, args.out, args.duration, tlog=args.tlog))
+
+
+def cmd_tlog(args: argparse.Namespace) -> int:
+    from gcs_scripts.tlog import TlogError, mcap_to_tlog, tlog_to_mcap
+
+    try:
+        if args.src.endswith(".tlog"):
+            n = tlog_to_mcap(args.src, args.dst)
+            print(f"{args.src} -> {args.dst}: {n} messages")
+        else:
+            res = mcap_to_tlog(args.src, args.dst)
+            lost = f", {sum(res['failed'].values())} not encodable" if res["failed"] else ""
+            print(f"{args.src} -> {args.dst}: {res['messages']} frames{lost}")
+    except TlogError as exc:
+        print(f"gcs tlog: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"gcs tlog: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return EXIT_USAGE
+    return 0
 
 
 HANDLERS = {"fly": cmd_fly, "upload": cmd_upload, "download": cmd_download, "watch": cmd_watch,
@@ -244,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.cmd == "analyze":
         return int(args.func(args) or 0)
+    if args.cmd == "tlog":
+        return cmd_tlog(args)
     hook_mavsdk_log(getattr(args, "verbose", False))
     try:
         return _run(HANDLERS[args.cmd](args))

@@ -39,6 +39,7 @@ class LogReadError(Exception):
 class LogMessage:
     log_time_ns: int
     data: Any  # decoded: dict (json), protobuf message (foxglove.*), or bytes (unknown encoding)
+    order: int = 0  # position among all messages read, in file order
 
 
 @dataclass
@@ -105,6 +106,7 @@ def read_log(path: str, topics: set[str] | None = None) -> FlightLog:
     log = FlightLog(path=path)
     schemas: dict[int, Schema] = {}
     channels: dict[int, tuple[str, str, Any]] = {}  # id -> (topic, encoding, decoder class)
+    order = 0
     for rec in _records(path, log):
         if isinstance(rec, Schema):
             schemas[rec.id] = rec
@@ -132,7 +134,8 @@ def read_log(path: str, topics: set[str] | None = None) -> FlightLog:
                     data = rec.data
             except Exception:
                 continue  # one undecodable message does not spoil the log
-            log.topics.setdefault(topic, []).append(LogMessage(rec.log_time, data))
+            log.topics.setdefault(topic, []).append(LogMessage(rec.log_time, data, order))
+            order += 1
         elif isinstance(rec, Metadata):
             log.metadata[rec.name] = dict(rec.metadata)
         elif isinstance(rec, Attachment):

@@ -47,7 +47,7 @@ def file_descriptor_set(message_cls: Any) -> bytes:
 class GroundRecorder:
     """An MCAP writer for the two kinds of ground topics; small chunks so an interrupted file keeps most data."""
 
-    def __init__(self, path: str, url: str) -> None:
+    def __init__(self, path: str, url: str, tlog: str | None = None) -> None:
         from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
         from mcap.writer import CompressionType, Writer
 
@@ -67,6 +67,14 @@ class GroundRecorder:
         self._seq = 0
         self._w.add_metadata("gcs_record", {"url": url, "started_unix_ns": str(time.time_ns()),
                                             "source": "MAVSDK telemetry + mavlink_direct"})
+        self.tlog = None
+        if tlog:
+            from gcs_scripts.tlog import TlogWriter
+
+            try:
+                self.tlog = TlogWriter(tlog)
+            except OSError as exc:
+                raise GcsError(f"{tlog}: cannot write: {exc.strerror}", EXIT_INPUT) from None
 
     def location(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> None:
         now = time.time_ns()
@@ -77,7 +85,9 @@ class GroundRecorder:
         msg.position_covariance_type = self._LocationFix.PositionCovarianceType.UNKNOWN
         self._add(self._fix_ch, "/gcs/location", msg.SerializeToString(), now)
 
-    def mavlink(self, name: str, fields_json: str) -> None:
+    def mavlink(self, name: str, fields_json: str, sysid: int = 1, compid: int = 1) -> None:
+        """One received message: JSON on /mavlink/in/NAME, and (with --tlog) its MAVLink frame, re-encoded
+        from the fields (MAVSDK delivers decoded messages), with the same timestamp."""
         if not name:
             return
         now = time.time_ns()
@@ -91,6 +101,8 @@ class GroundRecorder:
         except ValueError:
             data = _nan_safe(fields_json)
         self._add(ch, f"/mavlink/in/{name}", data, now)
+        if self.tlog is not None:
+            self.tlog.message(now // 1000, name, json.loads(data), sysid, compid)
 
     def _add(self, ch: int, topic: str, data: bytes, now: int) -> None:
         self._seq += 1
@@ -101,6 +113,8 @@ class GroundRecorder:
         with contextlib.suppress(Exception):
             self._w.finish()
         self._file.close()
+        if self.tlog is not None:
+            self.tlog.close()
 
 
 def _nan_safe(fields_json: str) -> bytes:
@@ -121,8 +135,9 @@ def _nan_safe(fields_json: str) -> bytes:
         return json.dumps({"_unparsed": fields_json}).encode()
 
 
-async def record(link: Link, out: str, duration_s: float | None, quiet: bool = False) -> int:
-    rec = GroundRecorder(out, link.url)
+async def record(link: Link, out: str, duration_s: float | None, quiet: bool = False,
+                 tlog: str | None = None) -> int:
+    rec = GroundRecorder(out, link.url, tlog)
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -135,7 +150,7 @@ async def record(link: Link, out: str, duration_s: float | None, quiet: bool = F
 
     async def raw() -> None:
         async for m in link.mavlink_direct.subscribe_message(""):
-            rec.mavlink(m.message_name, m.fields_json)
+            rec.mavlink(m.message_name, m.fields_json, m.system_id, m.component_id)
 
     tasks = [asyncio.create_task(positions()), asyncio.create_task(raw())]
     t0 = time.monotonic()
@@ -160,4 +175,8 @@ async def record(link: Link, out: str, duration_s: float | None, quiet: bool = F
         kinds = len([k for k in rec.counts if k.startswith("/mavlink/")])
         print(f"recorded {time.monotonic() - t0:.1f} s to {out}: {rec.counts.get('/gcs/location', 0)} locations, "
               f"{n_mav} MAVLink messages of {kinds} kinds")
+        if rec.tlog is not None:
+            lost = f" ({sum(rec.tlog.failed.values())} not encodable: {sorted(rec.tlog.failed)})" \
+                if rec.tlog.failed else ""
+            print(f"tlog {tlog}: {rec.tlog.count} frames{lost}")
     return 0
