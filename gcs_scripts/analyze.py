@@ -207,9 +207,10 @@ def run_meta(log: FlightLog) -> dict[str, Any]:
 
 def vehicle_metrics(records: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
     """The run's metrics recomputed from the rebuilt samples with the project's metrics function."""
+    from autopilot.mission.estimation_metrics import add_estimation_error
     from autopilot.mission.metrics import FlightSeries, compute_metrics
 
-    return compute_metrics(FlightSeries.from_records(records), meta)
+    return add_estimation_error(compute_metrics(FlightSeries.from_records(records), meta), records)
 
 
 # ------------------------------------------------------------------------------------------ vehicle logs

@@ -283,4 +283,12 @@ def synthetic_samples(duration_s: float = 10.0, seed: int = 0) -> Iterator[Fligh
             u=(14.7 + float(e[1]), 0.01 * float(e[2]), 0.01 * float(e[3]), 0.001 * float(e[4])),
             rotor_radps=rot, rotor_cmd_radps=rot, armed=True, mode="AUTO.MISSION", in_mission=i > 0,
             internals={"gains": {"kp_z": 6.0 + float(e[5])}, "solve_ms": abs(float(e[6])), "fallback": False},
+            # realistic sensing: an estimate near the truth and raw sensor samples (the /estimate, /sensors topics)
+            est_pos_m=(pos[0] + e[9], pos[1] + e[10], pos[2] + e[11]), est_vel_mps=(float(e[5]), float(e[6]), 0.0),
+            est_quat=quat, est_euler_rad=(roll, pitch, yaw), est_flags=1023, imu_t_s=t,
+            imu_gyro_radps=(float(e[5]), float(e[6]), 0.01), imu_accel_mps2=(e[7], e[8], 9.81 + e[9]),
+            gps_t_s=t - (t % 0.125), gps_lla=(-2.2 + pos[1] / 111_320.0, -80.9 + pos[0] / 111_000.0, 10.0 + pos[2]),
+            gps_vel_mps=(0.4 + e[10], e[11], 0.0), gps_eph_m=0.43, gps_epv_m=0.46, gps_satellites=14, gps_fix=3,
+            baro_t_s=t - (t % 0.05), baro_pa=101200.0 - 12.0 * pos[2], baro_temp_c=15.0,
+            mag_t_s=t - (t % 0.02), mag_gauss=(0.26, -0.01, -0.08),
         )

@@ -45,6 +45,28 @@ class FlightSample:
     mode: str
     in_mission: bool  # True while the reference comes from the mission (metrics window)
     internals: dict = field(default_factory=dict)
+    # realistic sensing only (None with --sensors ideal): the estimate the flight software flew on, and the
+    # latest raw sample of each sensor (with its own time: slower sensors repeat between their samples)
+    est_pos_m: Vec3 | None = None
+    est_vel_mps: Vec3 | None = None
+    est_quat: Quat | None = None
+    est_euler_rad: Vec3 | None = None
+    est_flags: int | None = None  # ESTIMATOR_STATUS_FLAGS
+    imu_t_s: float | None = None
+    imu_gyro_radps: Vec3 | None = None  # body FLU
+    imu_accel_mps2: Vec3 | None = None
+    gps_t_s: float | None = None
+    gps_lla: Vec3 | None = None
+    gps_vel_mps: Vec3 | None = None  # ENU
+    gps_eph_m: float | None = None
+    gps_epv_m: float | None = None
+    gps_satellites: int | None = None
+    gps_fix: int | None = None
+    baro_t_s: float | None = None
+    baro_pa: float | None = None
+    baro_temp_c: float | None = None
+    mag_t_s: float | None = None
+    mag_gauss: Vec3 | None = None  # body FLU
 
 
 class SampleSink(Protocol):

@@ -26,7 +26,7 @@ from sitl.dynamics.quadrotor import QuadParams, Quadrotor
 from sitl.faults import FaultSpec, FaultState, inject_failure
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample, SampleSink
 from sitl.sensors import SensorModel, SensorSuite
-from sitl.sensors.truth_error import EstimationError
+from sitl.sensors.sample_fields import fill_sensing
 from sitl.wind.base import NoWind, WindModel
 
 SENSOR_PARAMS_IDEAL = ("SIM_GPS_NOISE", "SIM_GPS_LAT_S", "SIM_IMU_NOISE", "SIM_IMU_BIAS", "SIM_ATT_NOISE")
@@ -72,7 +72,6 @@ class Simulation:
         self.faults = FaultState()
         self.sensors, self.estimator = make_sensing(cfg.sensors, self.params, self.rng_sensors, self.home,
                                                     self.faults)
-        self.estimation = EstimationError()
         self.fault_schedule = sorted(cfg.faults, key=lambda f: f.t_s)
         if self.fault_schedule:
             self.params.set("SYS_FAILURE_EN", 1)  # asking for a fault on the command line enables injection
@@ -183,8 +182,8 @@ class Simulation:
             in_mission=self.in_mission_window(), internals=out.internals if out else {},
         )
         self.samples_taken += 1
-        if s.in_mission and self.sensors.realistic:
-            self.estimation.add(q, ap.last_reading)
+        if self.sensors.realistic:
+            fill_sensing(s, ap.last_reading, self.estimator, self.sensors.last)
         for sink in self.sinks:
             sink.on_sample(s)
 
@@ -267,11 +266,10 @@ def run_metrics(sim: Simulation, collector: SampleCollector, wall_s: float, miss
 
     meta = {"mission": mission_name, "wind": sim.cfg.wind, "controller": sim.cfg.controller,
             "seed": sim.cfg.seed, "wall_time_s": wall_s, "mpc": mpc_stats(sim)}
-    m = compute_metrics(FlightSeries.from_records(collector.samples), meta)
-    if sim.sensors.realistic:
-        m["sensors"] = "realistic"
-        m["estimation_error"] = sim.estimation.summary()
-    return m
+    from autopilot.mission.estimation_metrics import add_estimation_error
+
+    return add_estimation_error(compute_metrics(FlightSeries.from_records(collector.samples), meta),
+                                collector.samples)
 
 
 def mpc_stats(sim: Simulation) -> dict | None:
