@@ -227,3 +227,13 @@ def test_inject_spec_forms():
     assert (f.t_s, f.unit, f.ftype, f.instance, f.value) == (30.0, UNITS["motor"], TYPES["wrong"], 1, 0.5)
     g = parse_inject("22:gps:off")
     assert (g.unit, g.ftype, g.instance, g.value) == (UNITS["gps"], TYPES["off"], 0, None)
+
+
+def test_gyro_off_invalidates_the_attitude():
+    sim = _ground_sim(faults=[parse_inject("2:gyro:off")])
+    sim.step(2000)
+    assert sim.autopilot.last_reading.att_valid
+    sim.step(1000)
+    r = sim.autopilot.last_reading
+    assert not r.att_valid and not r.pos_valid and not r.estimator_ready
+    assert sim.estimator.status()["flags"] & 1 == 0  # ESTIMATOR_ATTITUDE cleared (AHRS bit follows)

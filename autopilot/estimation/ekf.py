@@ -114,12 +114,15 @@ class EkfEstimator:
 
     @property
     def ready(self) -> bool:
-        return self.aligned and self.gps_in_use and not self._gps_stopped
+        return self.aligned and self.gps_in_use and not self._gps_stopped \
+            and self.t_s - self.t_last_imu < SENSOR_TIMEOUT_S
 
     def not_ready_reason(self) -> str:
         if not self.aligned:
             return "ekf2 not aligned (tilt/heading alignment in progress)" if self.t_last_imu > -1e8 \
                 else "ekf2 missing IMU data"
+        if self.t_s - self.t_last_imu >= SENSOR_TIMEOUT_S:
+            return "ekf2 IMU data stopped"
         if not self.gps_in_use or self._gps_stopped:
             return f"ekf2 GPS checks failed: {self.gps_fail_reason}"
         return ""
@@ -127,16 +130,14 @@ class EkfEstimator:
     # ------------------------------------------------------------------ the step
     def update(self, raw: RawSensors) -> SensorReading:
         imu = raw.imu
+        self.t_s = raw.t_s
         if imu is not None:
-            self.t_s = imu.t_s
             self.t_last_imu = imu.t_s
             self.last_imu = imu
             if not self.aligned:
                 self._align_step(raw)
             else:
                 self._predict(imu)
-        elif raw.gps is not None:
-            self.t_s = raw.gps.t_s
         if raw.mag is not None:
             self.t_last_mag = raw.mag.t_s
         if self.aligned:
@@ -370,7 +371,7 @@ class EkfEstimator:
             omega, accel = (0.0, 0.0, 0.0), (0.0, 0.0, self.g)
         gps = self.last_gps
         fresh = gps is not None and self.t_s - gps.t_s < GPS_TIMEOUT_S
-        ready = self.aligned and self.gps_in_use and not self._gps_stopped
+        ready = self.aligned and self.gps_in_use and not self._gps_stopped and valid[3]
         if valid != self._valid_prev:
             self._announce_validity(valid)
         r = SensorReading(

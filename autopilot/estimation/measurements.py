@@ -51,6 +51,7 @@ class RawSensors:
     """One control step's sensor data: the IMU sample always (None while the IMU is off), the slower sensors
     only on the steps where a new sample arrived. `on_ground` is the landing-gear contact switch."""
 
+    t_s: float = 0.0  # the step's time (the estimator's clock, also while a sensor is silent)
     imu: ImuSample | None = None
     gps: GpsSample | None = None
     baro: BaroSample | None = None

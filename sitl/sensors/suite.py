@@ -66,7 +66,7 @@ class SensorSuite:
         self._t_prev = t
         r = q.rotor_radps
         frac2 = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]) / (4.0 * q.p.w_max_radps ** 2)
-        raw = RawSensors(on_ground=q.on_ground)
+        raw = RawSensors(t_s=t, on_ground=q.on_ground)
         imu = self.imu.sample(t, dt if dt > 0 else 1e-3, q.omega_radps, q.last_accel_body, frac2)
         if self.faults.active:
             g = self._apply("gyro", imu)
