@@ -130,33 +130,24 @@ SAMPLE_TOPICS: tuple[JsonTopic, ...] = (
         _f("euler_rad", VEC3, "rad", "estimated roll, pitch, yaw", sample="est_euler_rad"),
         _f("flags", INT, "", "ESTIMATOR_STATUS_FLAGS", sample="est_flags"),
     ), "the onboard EKF's estimate (what the flight software flies on)", optional=True),
-    JsonTopic("/sensors/imu", "sitl.SensorImu", (
+    JsonTopic("/sensors/raw", "sitl.SensorsRaw", (
         _f("t_s", FLOAT, "s", sample=None),
-        _f("sample_t_s", FLOAT, "s", "time of the IMU sample", sample="imu_t_s"),
+        _f("imu_t_s", FLOAT, "s", "time of the IMU sample"),
         _f("gyro_radps", VEC3, "rad/s", "gyro, body FLU (noise, bias)", sample="imu_gyro_radps"),
         _f("accel_mps2", VEC3, "m/s^2", "specific force, body FLU (noise, bias)", sample="imu_accel_mps2"),
-    ), "raw IMU", optional=True),
-    JsonTopic("/sensors/gps", "sitl.SensorGps", (
-        _f("t_s", FLOAT, "s", sample=None),
-        _f("sample_t_s", FLOAT, "s", "delivery time of the fix", sample="gps_t_s"),
-        _f("lla", VEC3, "deg, deg, m", "the receiver's latitude, longitude, altitude AMSL", sample="gps_lla"),
-        _f("vel_mps", VEC3, "m/s", "the receiver's velocity, ENU", sample="gps_vel_mps"),
-        _f("eph_m", FLOAT, "m", "horizontal accuracy", sample="gps_eph_m"),
-        _f("epv_m", FLOAT, "m", "vertical accuracy", sample="gps_epv_m"),
-        _f("satellites", INT, "", "satellites used", sample="gps_satellites"),
-        _f("fix", INT, "", "GPS_FIX_TYPE", sample="gps_fix"),
-    ), "raw GPS fix", optional=True),
-    JsonTopic("/sensors/baro", "sitl.SensorBaro", (
-        _f("t_s", FLOAT, "s", sample=None),
-        _f("sample_t_s", FLOAT, "s", "time of the baro sample", sample="baro_t_s"),
-        _f("pressure_pa", FLOAT, "Pa", "static pressure", sample="baro_pa"),
-        _f("temperature_c", FLOAT, "degC", "temperature", sample="baro_temp_c"),
-    ), "raw barometer", optional=True),
-    JsonTopic("/sensors/mag", "sitl.SensorMag", (
-        _f("t_s", FLOAT, "s", sample=None),
-        _f("sample_t_s", FLOAT, "s", "time of the magnetometer sample", sample="mag_t_s"),
-        _f("field_gauss", VEC3, "gauss", "magnetic field, body FLU", sample="mag_gauss"),
-    ), "raw magnetometer", optional=True),
+        _f("gps_t_s", FLOAT, "s", "delivery time of the latest GPS fix"),
+        _f("gps_lla", VEC3, "deg, deg, m", "the receiver's latitude, longitude, altitude AMSL"),
+        _f("gps_vel_mps", VEC3, "m/s", "the receiver's velocity, ENU"),
+        _f("gps_eph_m", FLOAT, "m", "horizontal accuracy"),
+        _f("gps_epv_m", FLOAT, "m", "vertical accuracy"),
+        _f("baro_t_s", FLOAT, "s", "time of the latest baro sample"),
+        _f("baro_pa", FLOAT, "Pa", "static pressure"),
+        _f("baro_temp_c", FLOAT, "degC", "temperature"),
+        _f("mag_t_s", FLOAT, "s", "time of the latest magnetometer sample"),
+        _f("mag_gauss", VEC3, "gauss", "magnetic field, body FLU"),
+        _f("gps_satellites", INT, "", "satellites used"),
+        _f("gps_fix", INT, "", "GPS_FIX_TYPE"),
+    ), "the latest raw sample of each sensor (slower sensors repeat; their own times tell)", optional=True),
 )
 
 PROTO_TOPICS: tuple[ProtoTopic, ...] = (

@@ -67,7 +67,10 @@ def ground_m(a: tuple[float, float], b: tuple[float, float]) -> float:
 
 def fly(plan: Path, tmp_path: Path, home, timeout_s: float, speed: float = 10):
     log, summary = tmp_path / "vehicle.mcap", tmp_path / "summary.json"
-    with vehicle(speed=speed, controller="pid", home=home, log_path=log, startup_timeout_s=60) as v:
+    # ideal sensing: these checks (loiter within 0.5 m, landing tolerance) are of the ground script, at the
+    # precision of the true state; GPS-class positioning would add its own ~0.3 m wander (docs/sensing.md)
+    with vehicle(speed=speed, controller="pid", home=home, log_path=log, startup_timeout_s=60,
+                 extra_args=("--sensors", "ideal")) as v:
         r = gcs("fly", plan, "--url", v.mavsdk_url, "--timeout", timeout_s, "--summary-json", summary,
                 "--land-tolerance", LAND_TOLERANCE_M, timeout_s=timeout_s + 60)
     s = json.loads(summary.read_text()) if summary.exists() else None

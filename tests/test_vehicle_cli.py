@@ -80,7 +80,8 @@ def test_two_links_and_per_link_intervals(vehicles):
 
 def test_sim_time_follows_speed_times_wall_time(vehicles):
     speed = 5.0
-    v = vehicles(speed=speed)
+    # pacing, not sensing: the true state keeps the vehicle's own CPU need low on a shared machine
+    v = vehicles("--sensors", "ideal", speed=speed)
     gcs = PyGcs(v.port)
     try:
         assert gcs.connect(15.0)

@@ -356,7 +356,11 @@ class EkfEstimator:
 
     def _output(self, on_ground: bool) -> SensorReading:
         xs = self.x.tolist()
-        valid = self.validity()
+        t, tout = self.t_s, self._noaid_s
+        att = self.aligned and t - self.t_last_imu < SENSOR_TIMEOUT_S
+        gps = att and self.gps_in_use
+        valid = (gps and t - self.t_last_pos_fuse < tout, gps and t - self.t_last_vel_fuse < tout,
+                 att and t - self.t_last_hgt_fuse < tout, att)
         w, qx, qy, qz = q = (xs[6], xs[7], xs[8], xs[9])
         roll = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         s = 2.0 * (w * qy - qz * qx)
@@ -397,6 +401,13 @@ class EkfEstimator:
         """Horizontal and vertical 1-sigma position uncertainty (m), from the covariance."""
         return math.sqrt(max(0.0, self.P[0, 0] + self.P[1, 1])), math.sqrt(max(0.0, self.P[2, 2]))
 
+    def flags(self) -> int:
+        """ESTIMATOR_STATUS_FLAGS only (cheap: the log writes it at the sample rate)."""
+        pos_v, vel_v, hgt_v, att_v = self.validity()
+        return ((EST_ATTITUDE if att_v else 0) | (EST_VEL_HORIZ | EST_VEL_VERT if vel_v else 0)
+                | (EST_POS_HORIZ_REL | EST_POS_HORIZ_ABS | EST_PRED_POS_HORIZ_REL | EST_PRED_POS_HORIZ_ABS
+                   if pos_v else 0) | (EST_POS_VERT_ABS if hgt_v else 0))
+
     def status(self) -> dict:
         """ESTIMATOR_STATUS content (flags as ESTIMATOR_STATUS_FLAGS, test ratios as PX4 defines them)."""
         pos_v, vel_v, hgt_v, att_v = self.validity()
@@ -420,6 +431,9 @@ class EkfEstimator:
 
 class PassThroughEstimator:
     """`--sensors ideal`: the sensor model already hands over the state; nothing is estimated."""
+
+    def flags(self) -> int:
+        return self.status()["flags"]
 
     aligned = True
     ready = True

@@ -1,5 +1,5 @@
 """The realistic-sensing fields of a FlightSample: the estimate and the latest raw sample of each sensor
-(logged on /estimate/state and /sensors/*, logformat/schema.py)."""
+(logged on /estimate/state and /sensors/raw, logformat/schema.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ def fill_sensing(s, reading, estimator, last: dict) -> None:
     if reading is not None:
         s.est_pos_m, s.est_vel_mps, s.est_quat = reading.pos_m, reading.vel_mps, reading.quat
         s.est_euler_rad = reading.euler_rad
-        s.est_flags = estimator.status()["flags"]
+        s.est_flags = estimator.flags()
     imu, gps, baro, mag = last.get("imu"), last.get("gps"), last.get("baro"), last.get("mag")
     if imu is not None:
         s.imu_t_s, s.imu_gyro_radps, s.imu_accel_mps2 = imu.t_s, imu.gyro_radps, imu.accel_mps2

@@ -76,18 +76,18 @@ class SensorSuite:
         raw.imu = imu
         if imu is not None:
             self.last["imu"] = imu
-        if self.gps.due(t):
-            self.gps.measure(t, q.pos_m, q.vel_mps)
-        fix = self.gps.deliver(t)
-        if fix is not None:
-            raw.gps = self._apply("gps", fix)
+        gps = self.gps
+        if t >= gps.next_t - 1e-9:
+            gps.measure(t, q.pos_m, q.vel_mps)
+        if gps.pending and gps.pending[0].t_s <= t + 1e-9:
+            raw.gps = self._apply("gps", gps.deliver(t))
             if raw.gps is not None:
                 self.last["gps"] = raw.gps
-        if self.baro.due(t):
+        if t >= self.baro.next_t - 1e-9:
             raw.baro = self._apply("baro", self.baro.sample(t, q.pos_m[2]))
             if raw.baro is not None:
                 self.last["baro"] = raw.baro
-        if self.mag.due(t):
+        if t >= self.mag.next_t - 1e-9:
             raw.mag = self._apply("mag", self.mag.sample(t, q.quat))
             if raw.mag is not None:
                 self.last["mag"] = raw.mag
