@@ -26,10 +26,11 @@ from autopilot.mission.model import (
     POSITION_COMMANDS,
     Mission,
 )
+from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
 
-MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD")
+MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", *EXTRA_MODES)
 FENCE_CHECK_S = 0.1
 GF_ACTIONS = {2: "HOLD", 3: "RTL", 5: "LAND"}  # 1 warning only, 4 terminate
 IDLE_RADPS = 120.0  # armed on the ground: rotors turn at idle
@@ -63,7 +64,7 @@ def make_controller(name: str, params, airframe: Airframe | None = None) -> Cont
     raise ValueError(f"unknown controller {name!r} (pid | pid-mpc)")
 
 
-class Autopilot:
+class Autopilot(ModeHooks):
     """Commander + navigator + controller, stepped by the flight loop at the control rate."""
 
     def __init__(self, params, home: tuple[float, float, float], controller: Controller,
@@ -102,6 +103,7 @@ class Autopilot:
         self._fence_next_t = 0.0
         self._fence_cache: tuple[int, list] | None = None
         self.fence_breached = False
+        self._init_modes()  # Orbit, Follow Me, sticks, attitude setpoints (autopilot/modes/)
 
     # ------------------------------------------------------------------ events
     def emit(self, level: str, text: str) -> None:
@@ -115,6 +117,7 @@ class Autopilot:
 
     def _set_mode(self, mode: str) -> None:
         if mode != self.mode:
+            self._mode_left(mode)
             self.mode = mode
             self.emit("info", f"mode: {mode}")
             for cb in self.listeners_mode:
@@ -205,7 +208,7 @@ class Autopilot:
         self.pending_takeoff_alt = None
         self.idle_on_ground = False
         if self.mode not in ("MISSION",):
-            self._set_mode("READY" if self.mode in ("LAND", "RTL", "TAKEOFF") else self.mode)
+            self._set_mode("READY" if self.mode in ("LAND", "RTL", "TAKEOFF", "ORBIT", "FOLLOW") else self.mode)
         self.emit("info", f"disarmed{': ' + reason if reason else ''}")
         return True, ""
 
@@ -249,8 +252,17 @@ class Autopilot:
             if self.armed and not self.landed:
                 self._hold_here(t)
             return True, ""
+        if mode == "ORBIT":
+            return self._mode_allowed(mode)  # starts an orbit here
+        if mode in EXTRA_MODES:
+            ok, why = self._mode_allowed(mode)
+            if not ok:
+                return False, why
+            self.queue = []
+            self._set_mode(mode)
+            return True, ""
         if mode == "OFFBOARD":
-            if self.offboard_sp is None:
+            if self.offboard_sp is None and self.offboard_att is None:
                 return False, "no offboard setpoint yet"
             self._set_mode("OFFBOARD")
             return True, ""
@@ -308,8 +320,11 @@ class Autopilot:
         return True, ""
 
     def land(self) -> tuple[bool, str]:
-        if not self.armed or self.landed:
-            return False, "not flying"
+        if self.landed:  # PX4 accepts Land on the ground: armed, it idles and disarms (COM_DISARM_LAND)
+            if self.armed:
+                self.queue = []
+                self._set_mode("LAND")
+            return True, ""
         p = self.pos
         lim = self._limits()
         seg = plan_chain(self.t_s, [p, (p[0], p[1], 0.0)], lim, self.yaw, "landing", 1)[0]
@@ -322,7 +337,7 @@ class Autopilot:
     def return_to_launch(self) -> tuple[bool, str]:
         if not self.armed or self.landed:
             return False, "not flying"
-        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1)
+        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1, self.return_point)
         self.queue = [*segs, td]
         self._set_mode("RTL")
         return True, ""
@@ -349,6 +364,7 @@ class Autopilot:
         """An external setpoint (SET_POSITION_TARGET_*). pos None: velocity only (the reference position
         moves with the commanded velocity from where the vehicle is)."""
         yaw = self.yaw if yaw_rad is None else yaw_rad
+        self.offboard_kind = "position"
         if pos is None:
             moving = self.offboard_sp is not None and self._offboard_vel_only
             base = self._offboard_ref(self.t_s).pos_m if moving else self.pos
@@ -501,9 +517,17 @@ class Autopilot:
         if t >= self._fence_next_t:
             self._fence_next_t = t + FENCE_CHECK_S
             self.check_geofence(s.pos_m)
-        ref = self._reference(t, s)
+        self._check_rc_loss(t)
+        ref = self._point_at_roi(self._reference(t, s), s)
+        att_sp = self._mode_attitude(t, s) if self.armed else None
         if not self.armed:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), s.euler_rad)
+        elif att_sp is not None:  # attitude-level modes (sticks, offboard attitude)
+            out = self._attitude_output(s, att_sp, dt_s)
+            self.idle_on_ground = out is None
+            if out is None:
+                out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
+                self._auto_disarm(t)
         elif self.landed and ref.pos_m[2] <= s.pos_m[2] + 0.02 and ref.vel_mps[2] <= 0.0:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
             self.controller.reset()
@@ -543,6 +567,9 @@ class Autopilot:
                 # PX4 stays in Mission mode and loiters at the end (the navigator's final Hold)
                 self.emit("info", "mission finished" if self.nav.landed else "mission finished, loitering")
             return ref
+        mode_ref = self._mode_reference(t, s)  # Orbit, Follow Me, sticks, attitude setpoints
+        if mode_ref is not None:
+            return mode_ref
         if self.mode == "OFFBOARD" and self.offboard_sp is not None:
             return self._offboard_ref(t)
         if not self.queue:

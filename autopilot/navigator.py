@@ -359,14 +359,15 @@ def first_cutting_via(segs: list[Segment], points: list[Vec3], tol_m: float, sam
     return None
 
 
-def plan_return(t: float, pos: Vec3, yaw: float, params, first_leg: int) -> tuple[list[Segment], Touchdown]:
+def plan_return(t: float, pos: Vec3, yaw: float, params, first_leg: int,
+                home_en: tuple[float, float] = (0.0, 0.0)) -> tuple[list[Segment], Touchdown]:
     """Return to launch: climb to RTL_RETURN_ALT (if lower), fly home at that height, land at home."""
     lim = limits_from_params(params)
     alt = max(pos[2], params["RTL_RETURN_ALT"])
     segs: list[Segment] = []
     t0 = t
     here = pos
-    legs = [(here[0], here[1], alt), (0.0, 0.0, alt)]
+    legs = [(here[0], here[1], alt), (home_en[0], home_en[1], alt)]
     for target, stage in zip(legs, ("return", "return"), strict=True):
         if math.dist(here, target) > 0.05:
             s = plan_chain(t0, [here, target], lim, segs[-1].yaw1 if segs else yaw, stage,
@@ -374,7 +375,7 @@ def plan_return(t: float, pos: Vec3, yaw: float, params, first_leg: int) -> tupl
             segs.append(s)
             t0 = s.t_end
             here = target
-    ground = (0.0, 0.0, 0.0)
+    ground = (home_en[0], home_en[1], 0.0)
     s = plan_chain(t0, [here, ground], lim, segs[-1].yaw1 if segs else yaw, "landing", first_leg + len(segs))[0]
     segs.append(s)
     td = Touchdown(s.t_end, ground, s.yaw1, params["MPC_LAND_SPEED"] * TOUCHDOWN_SPEED_FRACTION, s.leg, -1,

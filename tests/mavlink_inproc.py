@@ -18,6 +18,7 @@ class LoopLink:
         self.intervals: dict[int, float] = {}
         self.spec = None
         self.bad_frames = 0
+        self.injector = None  # no link faults
         self.inbox: list = []
         self.sent: list = []
 
@@ -56,3 +57,35 @@ class Vehicle:
             self.sim.step(10)
         self.server.tick(self.sim.t_s)
         return list(self.link.sent)
+
+
+def command(v: Vehicle, cmd: int, *params: float) -> int:
+    p = list(params) + [0.0] * (7 - len(params))
+    out = v.request(M.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+    return next(m for m in out if m.get_type() == "COMMAND_ACK").result
+
+
+def fly(v: Vehicle, seconds: float, every=None, every_s: float = 0.05) -> list:
+    """Run the flight loop for `seconds` of sim time (ticking the services every 0.1 s); `every()` returns a
+    message to deliver every `every_s` (sticks, setpoints). Returns what the vehicle sent."""
+    sent = []
+    steps = int(round(seconds * 100))
+    k_every = max(1, int(round(every_s * 100)))
+    for k in range(steps):
+        if every is not None and k % k_every == 0:
+            v.link.inbox.append(as_received(every()))
+            v.server.poll()
+        v.sim.step(10)
+        if k % 10 == 0:
+            v.link.sent.clear()
+            v.server.tick(v.sim.t_s)
+            sent += v.link.sent
+    return sent
+
+
+def airborne(v: Vehicle, alt_m: float = 2.5) -> None:
+    fly(v, 1.5)
+    assert command(v, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert command(v, M.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 6, float("nan")) == M.MAV_RESULT_ACCEPTED
+    fly(v, 8.0)
+    assert abs(v.server.ap.pos[2] - alt_m) < 0.3

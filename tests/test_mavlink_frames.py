@@ -124,7 +124,8 @@ def test_px4_custom_modes():
         main, sub = MODE_TO_PX4[mode]
         assert mode_from_command(1.0, float(main), float(sub))[0] == mode
     assert mode_from_command(0.0, 4.0, 3.0)[0] is None  # no custom-mode flag
-    assert mode_from_command(1.0, 1.0, 0.0)[0] is None  # Manual: not in this vehicle
+    assert mode_from_command(1.0, 8.0, 0.0)[0] is None  # Rattitude: not in this vehicle
+    assert custom_mode("ORBIT") == (3 << 16) | (1 << 24) and custom_mode("FOLLOW") == (4 << 16) | (8 << 24)
     assert base_mode("MISSION", True) & 128 and base_mode("MISSION", True) & 1
     assert not base_mode("HOLD", False) & 128
 

@@ -61,6 +61,24 @@ def euler_enu_to_ned(euler_rad: tuple[float, float, float]) -> tuple[float, floa
     return (euler_rad[0], -euler_rad[1], yaw_enu_to_ned(euler_rad[2]))
 
 
+def euler_ned_to_enu(euler_rad: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Inverse of euler_enu_to_ned."""
+    return (euler_rad[0], -euler_rad[1], yaw_ned_to_enu(euler_rad[2]))
+
+
+def quat_to_euler(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
+    """(w, x, y, z) -> ZYX (roll, pitch, yaw) in the same frames."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def frd_to_flu(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (v[0], -v[1], -v[2])
+
+
 def quat_enu_to_ned(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
     """Body FLU -> world ENU quaternion (w, x, y, z) into body FRD -> world NED (w, x, y, z).
 

@@ -14,6 +14,8 @@ from sitl.mavlink.links import mavlink
 # PX4 main modes and AUTO sub modes
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
 SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
+SUB_FOLLOW_TARGET = 8
+SUB_POSCTL_ORBIT = 1
 
 MODE_TO_PX4: dict[str, tuple[int, int]] = {
     "POSCTL": (MAIN_POSCTL, 0),
@@ -24,17 +26,29 @@ MODE_TO_PX4: dict[str, tuple[int, int]] = {
     "MISSION": (MAIN_AUTO, SUB_MISSION),
     "RTL": (MAIN_AUTO, SUB_RTL),
     "LAND": (MAIN_AUTO, SUB_LAND),
+    "ORBIT": (MAIN_POSCTL, SUB_POSCTL_ORBIT),
+    "FOLLOW": (MAIN_AUTO, SUB_FOLLOW_TARGET),
+    "MANUAL": (MAIN_MANUAL, 0),
+    "ALTCTL": (MAIN_ALTCTL, 0),
+    "STABILIZED": (MAIN_STABILIZED, 0),
+    "ACRO": (MAIN_ACRO, 0),
 }
 PX4_TO_MODE: dict[tuple[int, int], str] = {v: k for k, v in MODE_TO_PX4.items()}
 PX4_MODE_NAMES = {  # for refusals that name what was asked
     (MAIN_MANUAL, 0): "Manual", (MAIN_ALTCTL, 0): "Altitude", (MAIN_ACRO, 0): "Acro",
-    (MAIN_STABILIZED, 0): "Stabilized", (MAIN_AUTO, 7): "Follow Me", (MAIN_AUTO, 8): "Follow Target",
+    (MAIN_STABILIZED, 0): "Stabilized", (MAIN_AUTO, 7): "Follow Me (legacy)", (MAIN_AUTO, 8): "Follow Target",
     (MAIN_AUTO, 9): "Precision Land", (8, 0): "Rattitude", (MAIN_AUTO, 10): "VTOL Takeoff",
 }
 AUTO_FLAGS = (mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
               | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED)
 POSCTL_FLAGS = (mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
                 | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED)
+MANUAL_FLAGS = {  # PX4's base_mode for the stick modes
+    "MANUAL": mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+    "ACRO": mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+    "STABILIZED": mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED,
+    "ALTCTL": mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED,
+}
 
 
 def custom_mode(mode: str) -> int:
@@ -53,7 +67,7 @@ def mode_from_main_sub(main: int, sub: int) -> str | None:
     (PX4 treats a bare AUTO request as Loiter)."""
     if main == MAIN_AUTO and sub == 0:
         return "HOLD"
-    if main in (MAIN_POSCTL, MAIN_OFFBOARD):
+    if main == MAIN_OFFBOARD or (main == MAIN_POSCTL and sub != SUB_POSCTL_ORBIT):
         sub = 0
     return PX4_TO_MODE.get((main, sub))
 
@@ -75,8 +89,10 @@ def base_mode(mode: str, armed: bool) -> int:
     b = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if armed:
         b |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    if mode == "POSCTL":
+    if mode in ("POSCTL", "ORBIT"):
         b |= POSCTL_FLAGS
+    elif mode in MANUAL_FLAGS:
+        b |= MANUAL_FLAGS[mode]
     else:
         b |= AUTO_FLAGS
     return b
@@ -102,6 +118,12 @@ AVAILABLE = (
     ("TAKEOFF", "Takeoff", _STD.MAV_STANDARD_MODE_TAKEOFF, 0),
     ("OFFBOARD", "Offboard", _STD.MAV_STANDARD_MODE_NON_STANDARD, _STD.MAV_MODE_PROPERTY_ADVANCED),
     ("READY", "Ready", _STD.MAV_STANDARD_MODE_NON_STANDARD, _STD.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE),
+    ("ORBIT", "Orbit", _STD.MAV_STANDARD_MODE_ORBIT, 0),
+    ("FOLLOW", "Follow Me", _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
+    ("ALTCTL", "Altitude", _STD.MAV_STANDARD_MODE_ALTITUDE_HOLD, 0),
+    ("STABILIZED", "Stabilized", _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
+    ("ACRO", "Acro", _STD.MAV_STANDARD_MODE_NON_STANDARD, _STD.MAV_MODE_PROPERTY_ADVANCED),
+    ("MANUAL", "Manual", _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
 )
 STANDARD_OF = {mode: std for mode, _, std, _ in AVAILABLE}
 

@@ -14,6 +14,7 @@ import sys
 import time
 from collections.abc import Callable
 
+from sitl.mavlink.actions import ActionService
 from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService
 from sitl.mavlink.flight_logs import LogService
 from sitl.mavlink.ftp import FtpService
@@ -76,6 +77,7 @@ class MavlinkServer:
         self.logs = LogService(self)
         self.ftp.tree.mount("fs/microsd/log", self.logs.directory)
         self.ftp.tree.add_file("@PARAM/param.pck", lambda: pack_params(self.params))
+        self.actions = ActionService(self)
         for extra in SERVICES:
             extra(self)
         self.handler_errors = 0

@@ -45,7 +45,8 @@ STREAMS: tuple[tuple[int, str, float | None], ...] = (
     (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED, "position_target_local_ned", None),
 )
 # streams other services register (their builders live there): id -> default interval, for tools and benches
-SERVICE_STREAMS_S: dict[int, float] = {M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5}
+SERVICE_STREAMS_S: dict[int, float] = {M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5,
+                                       M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.5}
 DEFAULT_INTERVALS_S: dict[int, float] = {i: iv for i, _, iv in STREAMS if iv is not None} | SERVICE_STREAMS_S
 
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
@@ -276,7 +277,7 @@ class TelemetryService:
         return M.MAVLink_altitude_message(self._usec(), alt, alt, -up, up, math.nan, math.nan)
 
     def home_position(self):
-        lat, lon, alt = self.s.ap.home
+        lat, lon, alt = self.s.ap.home_position
         return M.MAVLink_home_position_message(
             frames.deg_to_e7(lat), frames.deg_to_e7(lon), frames.m_to_mm(alt), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
             0.0, 0.0, 0.0, self._usec())
