@@ -9,6 +9,10 @@ sim time = speed x wall time since start; between chunks the links are read (sel
 soon as a datagram arrives, so commands are answered at once) and the telemetry, transfers and failsafes
 run on the wall clock. When the CPU cannot hold the speed, the loop steps at most MAX_CHUNK_WALL_S worth of
 sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips.
+Stalls (the process did not run for STALL_WALL_S or more: SIGSTOP, a suspended laptop, swapping): the lost
+wall time is dropped, not flown: sim time resumes where it stopped (resynchronise), so a 3 s stop at --speed 10
+is never 30 s of unobserved flight nor one huge physics step. Each stall is reported on STATUSTEXT (warning)
+and stderr, and counted in the log summary (stalls, stall_lost_s). See docs/links.md.
 SIGINT and SIGTERM end it cleanly: the MCAP log is finished with a summary.
 """
 
@@ -29,6 +33,7 @@ LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
 TICK_S = 0.004  # wall period of the loop when nothing arrives
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
+STALL_WALL_S = 0.5  # a pass of the loop this late means the process was stopped: resynchronise and report
 
 
 def add_run_subparser(subparsers) -> argparse.ArgumentParser:
@@ -250,9 +255,17 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
     busy_s = 0.0
     chunk_cap = max(1, int(speed * MAX_CHUNK_WALL_S / dt))  # steps worth MAX_CHUNK_WALL_S of sim time
     step_rate = 20000.0  # measured physics steps per CPU second (EWMA), to keep a chunk within the budget
+    stalls, stall_lost_s = 0, 0.0
+    last = wall0
     while not stop.requested:
         max_chunk = max(10, min(chunk_cap, int(step_rate * MAX_CHUNK_WALL_S)))
         now = clock()
+        if now - last >= STALL_WALL_S:  # the process did not run: drop the lost wall time (resynchronise)
+            stalls += 1
+            stall_lost_s += now - last
+            wall0, sim0 = now, sim.t_s
+            report_stall(server, now - last, speed, sim.t_s)
+        last = now
         target = sim0 + speed * (now - wall0)
         n = int((target - sim.t_s) / dt + 1e-9)
         t_busy = time.perf_counter()
@@ -284,4 +297,11 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 pass
     total_wall = max(clock() - start_wall, 1e-9)
     return {"wall_time_s": total_wall, "achieved_speed": (sim.t_s - start_sim) / total_wall, "slips": slips,
-            "cpu_busy_s": busy_s}
+            "cpu_busy_s": busy_s, "stalls": stalls, "stall_lost_s": stall_lost_s}
+
+
+def report_stall(server, lost_wall_s: float, speed: float, sim_t_s: float) -> None:
+    text = (f"stall: {lost_wall_s:.1f} s wall time lost ({lost_wall_s * speed:.1f} s sim at {speed:g}x) dropped, "
+            f"resynchronised at sim {sim_t_s:.1f} s")
+    print(f"sitl run: {text}", file=sys.stderr, flush=True)
+    server.statustext("warning", text)

@@ -1,0 +1,93 @@
+"""The link-fault injector end to end: through the sitl_vehicle fixture, MAVSDK mission round trips through
+a lossy, duplicating, reordering link (a small run of benchmarks/bench_lossy_transfers.py), the radio's
+RADIO_STATUS, exposure warnings and --require-signing."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+
+import pytest
+from vehicle_fixtures import ROOT, PyGcs, free_udp_port, mavlink, vehicle_starter
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import bench_lossy_transfers as blt  # noqa: E402
+
+M = mavlink
+KEY = bytes(range(32))
+
+
+@pytest.fixture
+def vehicles(tmp_path):
+    yield from vehicle_starter(tmp_path)
+
+
+@pytest.mark.sitl_vehicle(speed=10, controller="pid", link_faults={"loss": "in=0.3", "radio": True}, link_seed=4,
+                          link_faults_on="pymavlink")
+def test_fixture_radio_reports_the_bad_link(sitl_vehicle):
+    assert "link faults on" in sitl_vehicle.output()
+    gcs = PyGcs(sitl_vehicle.pymavlink_port)
+    try:
+        assert gcs.connect(15.0)
+        rs = gcs.wait("RADIO_STATUS", 5.0)
+        assert rs is not None and rs.get_srcSystem() == 1
+        assert (rs.rssi, rs.remrssi, rs.txbuf) == (round(254 * 0.7), 254, 100)
+    finally:
+        gcs.close()
+
+
+def test_mavsdk_round_trips_through_loss_duplication_and_reordering():
+    r = blt.run_loss(0.05, 2, seed=3, duplicate=0.02, reorder=0.02, latency_ms=0.0)
+    assert r["never_partial"], r["results"]
+    # the retry budget allows >= 99.95 % a trip at 5 % loss each way: 2 of 2 fail about once in 1000 runs
+    assert r["ceiling"] >= 0.999
+    assert r["succeeded"] == r["trips"], r["errors"]
+
+
+def test_ceiling_formulas_are_probabilities_that_fall_with_loss_and_length():
+    assert blt.download_ceiling(40, 0.0, 0.0) == 1.0
+    assert abs(blt.download_ceiling(40, 0.2, 0.2) - (1 - 0.36 ** 5) ** 41) < 1e-12
+    for n in (30, 50):
+        c = [blt.round_trip_ceiling(n, p, p) for p in (0.1, 0.2, 0.3, 0.5)]
+        assert all(0.0 <= x <= 1.0 for x in c) and c == sorted(c, reverse=True)
+    assert blt.download_ceiling(50, 0.2, 0.2) < blt.download_ceiling(30, 0.2, 0.2)
+
+
+def test_a_link_beyond_loopback_is_announced_as_reachable(tmp_path):
+    port = free_udp_port()
+    r = subprocess.run([sys.executable, "-m", "sitl.cli", "run", "--mavlink", f"udpin:0.0.0.0:{port}",
+                        "--mavlink", "udpout:127.0.0.1:9", "--speed", "10", "--duration", "0.5",
+                        "--controller", "pid", "--log", str(tmp_path / "x.mcap")],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    warned = [ln for ln in r.stderr.splitlines() if "reachable from the network" in ln]
+    assert len(warned) == 1 and f"udpin:0.0.0.0:{port}" in warned[0]  # the loopback link is not
+
+
+def test_require_signing_ignores_unsigned_traffic(vehicles):
+    v = vehicles("--signing-key", KEY.hex(), "--require-signing", speed=5.0)
+    unsigned = PyGcs(v.port)
+    try:
+        unsigned.pump(2.0)  # frames arrive (signed) but the vehicle hears nothing from us
+        assert unsigned.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                     timeout_s=2.0) is None
+    finally:
+        unsigned.close()
+    signed = PyGcs(v.port, key=KEY)
+    try:
+        assert signed.connect(10.0)
+        ack = signed.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, timeout_s=3.0)
+        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED
+    finally:
+        signed.close()
+    assert v.alive()
+
+
+def test_the_injector_in_testing_vehicle_builds_the_cli_flags():
+    from sitl.testing import link_fault_args
+
+    assert link_fault_args({"loss": 0.1, "radio": True}, 5) == ["--link-loss", "0.1", "--link-radio",
+                                                                "--link-seed", "5"]
+    assert link_fault_args({"latency_ms": "in=20"}, None, (14550,)) == ["--link-latency-ms", "14550:in=20"]
+    assert asyncio.iscoroutinefunction(blt.trips)
