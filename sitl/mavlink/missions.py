@@ -5,7 +5,9 @@ mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requ
 own wall-clock timeout (RETRY_S, longer when the measured round trip is: MAVSDK never resends an item by
 itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence
 from it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no
-extra request either: each one would spend the client's retry budget); a MISSION_COUNT from the same sender
+extra request either: each one would spend the client's retry budget), except an item older than the last
+one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores requests
+beyond the one it expects, so the vehicle asks for the item after the stale one; a MISSION_COUNT from the same sender
 starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it is a
 client that gave up and restarted). Beyond PX4: the final MISSION_ACK is repeated
 (ACK_REPEAT_S) until the sender starts something else, because MAVSDK does not resend the last item when that
@@ -271,7 +273,12 @@ class MissionService:
         up.last_rx_wall = now
         seq = int(msg.seq)
         if seq != up.next_seq:
-            self.duplicates_ignored += 1  # a duplicate, late or reordered item: the retry timer asks again
+            self.duplicates_ignored += 1  # a duplicate, late or reordered item: not stored
+            if seq < up.next_seq - 1:
+                # the sender went back (it answered a stale request: MAVSDK then waits for exactly seq + 1 and
+                # ignores anything higher): ask for seq + 1 to walk it forward again
+                self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq + 1,
+                                                                          up.mission_type))
             return
         if up.retries == 0:
             rtt = now - up.first_request_wall
