@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_lossy_transfers.py --trips 100 --loss 0.1 [--loss 0.2 ...]
         [--duplicate 0.02] [--reorder 0.02] [--latency-ms 0] [--seed 1] [--json OUT.json]
 
-Per loss rate: one `sitl run` (sitl.testing.vehicle) with the faults on its MAVSDK link in both directions
+Per loss rate (`make bench`: the default, 20 trips at 10 %): one `sitl run` (sitl.testing.vehicle) with the
+faults on its MAVSDK link in both directions
 (the pymavlink link stays clean), then `--trips` round trips of a seeded random 30-50-item mission:
 MissionRaw upload, MissionRaw download, exact comparison, no user retry. After every trip the stored mission is
 read over the clean link: it must be the one just uploaded (success) or the one before (failure), whole.
@@ -173,7 +174,7 @@ def run_loss(loss: float, n_trips: int, seed: int, duplicate: float, reorder: fl
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--trips", type=int, default=100)
+    ap.add_argument("--trips", type=int, default=20, help="round trips per loss rate (the must-show: 100)")
     ap.add_argument("--loss", type=float, action="append", default=None)
     ap.add_argument("--duplicate", type=float, default=0.02)
     ap.add_argument("--reorder", type=float, default=0.02)
