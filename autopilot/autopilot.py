@@ -1,10 +1,12 @@
 """The flight software's plain Python API: arming, flight modes, mission, and the control step.
 
 The MAVLink services (in `sitl/mavlink/`) and the headless runner call only this API. Modes follow PX4's:
-READY (AUTO.READY, on the ground), TAKEOFF (then HOLD at altitude), HOLD (AUTO.LOITER; also pause), MISSION
+HOLD (AUTO.LOITER: where a freshly booted PX4 sits, and the pause), TAKEOFF (then HOLD at altitude), MISSION
 (started on the ground it takes off first; at the end it holds, or lands/returns as the mission says),
-RTL (climb to RTL_RETURN_ALT, fly home, land), LAND, POSCTL (hold position, no sticks in SITL) and OFFBOARD
-(follow an external position setpoint). After a landing the vehicle disarms once COM_DISARM_LAND has passed.
+RTL (climb to RTL_RETURN_ALT, fly home, land), LAND, POSCTL (hold position, no sticks in SITL), OFFBOARD
+(follow an external position setpoint) and READY (AUTO.READY, kept for old scripts). After a landing the
+vehicle disarms once COM_DISARM_LAND has passed and returns to the last mode the user chose that allows arming
+(PX4's UserModeIntention: Takeoff, Land and Return are never restored).
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ FENCE_CHECK_S = 0.1
 GF_ACTIONS = {2: "HOLD", 3: "RTL", 5: "LAND"}  # 1 warning only, 4 terminate
 IDLE_RADPS = 120.0  # armed on the ground: rotors turn at idle
 LAND_CONFIRM_S = 0.3
+AUTO_MODES = ("TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "READY")  # PX4 flag_control_auto_enabled
+NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL")  # PX4: modes that prevent arming, and take-off
 
 
 def _inside(zone, pos: Vec3) -> bool:
@@ -74,7 +78,8 @@ class Autopilot:
         self.controller = controller
         self.mission = mission or Mission()
         self.armed = False
-        self.mode = "READY"
+        self.mode = "HOLD"  # PX4 boots in AUTO.LOITER
+        self.mode_after_disarm = "HOLD"
         self.landed = True
         self.t_s = 0.0
         self.listeners_event: list[Callable[[str, str], None]] = []
@@ -83,6 +88,7 @@ class Autopilot:
         self.nav: MissionNavigator | None = None
         self.mission_seq = 0  # the current item (kept across pause/resume)
         self.mission_finished = False
+        self.seq_reached = -1  # the last mission item reached (-1: none since the mission was loaded)
         self.queue: list = []  # reference elements of the non-mission modes
         self.offboard_sp: RefSample | None = None
         self._pre_mission = False
@@ -109,11 +115,16 @@ class Autopilot:
             cb(level, text)
 
     def _reached(self, seq: int) -> None:
+        self.seq_reached = seq
         self.mission_seq = seq + 1 if seq + 1 < len(self.mission.items) else seq
         for cb in self.listeners_reached:
             cb(seq)
 
-    def _set_mode(self, mode: str) -> None:
+    def _set_mode(self, mode: str, user: bool = True) -> None:
+        """Change the flight mode. `user`: the choice is the user's (or the navigator's on the user's behalf),
+        so it is what the vehicle returns to after a disarm; failsafes pass False."""
+        if user and mode not in NOT_RESTORED_AFTER_DISARM:
+            self.mode_after_disarm = mode
         if mode != self.mode:
             self.mode = mode
             self.emit("info", f"mode: {mode}")
@@ -136,6 +147,20 @@ class Autopilot:
             return isinstance(self.nav.active[0], Touchdown)
         return bool(self.queue) and isinstance(self.queue[0], Touchdown)
 
+    def landed_state(self) -> str:
+        """PX4's EXTENDED_SYS_STATE.landed_state: ON_GROUND while the land detector says landed (arming alone
+        changes nothing), else TAKEOFF / LANDING while an auto mode flies a take-off / landing setpoint, else
+        IN_AIR."""
+        if not self.armed or self.landed:
+            return "ON_GROUND"
+        if self.mode in AUTO_MODES:
+            stage = self.last_ref.stage if self.last_ref is not None else ""
+            if stage == "takeoff":
+                return "TAKEOFF"
+            if stage == "landing" or self.mode == "LAND" or self.in_touchdown:
+                return "LANDING"
+        return "IN_AIR"
+
     def ready_to_fly(self) -> tuple[bool, str]:
         """Pre-arm checks: sensors present, position known."""
         r = self.last_reading
@@ -156,6 +181,8 @@ class Autopilot:
             return False, why
         if not self.landed and not force:
             return False, "not on the ground"
+        if self.mode in ("LAND", "RTL") and not force:
+            return False, f"mode {self.mode} does not allow arming"  # PX4 mode_req_prevent_arming
         self.armed = True
         self.controller.reset()
         self._landed_since = None  # COM_DISARM_LAND counts from a landing, not from an old one
@@ -170,6 +197,7 @@ class Autopilot:
             if self.mission_finished:
                 self.mission_seq = 0
                 self.mission_finished = False
+                self.seq_reached = -1
             self.nav = None
             self.queue = []
         return True, ""
@@ -184,8 +212,7 @@ class Autopilot:
         self.queue = []
         self.pending_takeoff_alt = None
         self.idle_on_ground = False
-        if self.mode not in ("MISSION",):
-            self._set_mode("READY" if self.mode in ("LAND", "RTL", "TAKEOFF") else self.mode)
+        self._set_mode(self.mode_after_disarm)  # PX4 UserModeIntention::onDisarm
         self.emit("info", f"disarmed{': ' + reason if reason else ''}")
         return True, ""
 
@@ -194,6 +221,7 @@ class Autopilot:
         self.mission = mission
         self.mission_seq = 0
         self.mission_finished = False
+        self.seq_reached = -1
         if self.mode == "MISSION" and self.armed:
             self._start_nav(self.t_s, 0)
 
@@ -289,7 +317,9 @@ class Autopilot:
 
     def land(self) -> tuple[bool, str]:
         if not self.armed or self.landed:
-            return False, "not flying"
+            self.queue = []  # PX4 accepts Land on the ground: the land detector already says landed
+            self._set_mode("LAND")
+            return True, ""
         p = self.pos
         lim = self._limits()
         seg = plan_chain(self.t_s, [p, (p[0], p[1], 0.0)], lim, self.yaw, "landing", 1)[0]
@@ -301,7 +331,9 @@ class Autopilot:
 
     def return_to_launch(self) -> tuple[bool, str]:
         if not self.armed or self.landed:
-            return False, "not flying"
+            self.queue = []  # PX4 accepts Return on the ground (nothing to fly)
+            self._set_mode("RTL")
+            return True, ""
         segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1)
         self.queue = [*segs, td]
         self._set_mode("RTL")
@@ -351,8 +383,10 @@ class Autopilot:
 
     # ------------------------------------------------------------------ geofence
     def _fence_zones(self) -> list:
-        """The fence items as zones in local ENU: (inclusion, "polygon", [(e, n), ...]) or
-        (inclusion, "circle", (e, n, radius)). Rebuilt when the fence list changes."""
+        """The active fence zones in local ENU: (inclusion, "polygon", [(e, n), ...]) or (inclusion, "circle",
+        (e, n, radius)). Rebuilt when the fence list changes. As PX4's Geofence::_updateFence, a zone that
+        does not contain home (e.g. the zero-radius circle at 0, 0 that MAVSDK's geofence example sends)
+        is left out of the active fence, with a critical message; the upload itself is accepted."""
         fence = self.mission.fence
         key = id(fence), len(fence)
         if self._fence_cache is not None and self._fence_cache[0] == key:
@@ -364,15 +398,24 @@ class Autopilot:
             if it.command in (NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_FENCE_POLYGON_VERTEX_EXCLUSION):
                 n = max(int(it.param1) if not math.isnan(it.param1) else 0, 1)
                 verts = [self.frame.horizontal_enu(v.x, v.y) for v in fence[k:k + n]]
-                if len(verts) >= 3:
-                    zones.append((it.command == NAV_FENCE_POLYGON_VERTEX_INCLUSION, "polygon", verts))
+                zone = (it.command == NAV_FENCE_POLYGON_VERTEX_INCLUSION, "polygon", verts)
                 k += n
+                if len(verts) < 3:
+                    continue
             else:
                 e, n_ = self.frame.horizontal_enu(it.x, it.y)
-                zones.append((it.command == NAV_FENCE_CIRCLE_INCLUSION, "circle", (e, n_, it.param1)))
+                zone = (it.command == NAV_FENCE_CIRCLE_INCLUSION, "circle", (e, n_, it.param1))
                 k += 1
+            if _inside(zone, (0.0, 0.0, 0.0)) != zone[0]:
+                self.emit("critical", "Geofence invalid, doesn't contain Home position")
+                continue
+            zones.append(zone)
         self._fence_cache = (key, zones)
         return zones
+
+    def refresh_fence(self) -> None:
+        """Build the active fence now (after an upload), so that a zone without home is reported at once."""
+        self._fence_zones()
 
     def fence_violation(self, pos: Vec3) -> str:
         """Why pos breaks the geofence (uploaded zones, GF_MAX_HOR_DIST, GF_MAX_VER_DIST), or ""."""
@@ -381,12 +424,9 @@ class Autopilot:
             return f"more than {p['GF_MAX_HOR_DIST']:g} m from home"
         if p["GF_MAX_VER_DIST"] > 0 and pos[2] > p["GF_MAX_VER_DIST"]:
             return f"above {p['GF_MAX_VER_DIST']:g} m"
-        zones = self._fence_zones()
-        inclusions = [z for z in zones if z[0]]
-        if inclusions and not any(_inside(z, pos) for z in inclusions):
-            return "outside the inclusion fence"
-        if any(_inside(z, pos) for z in zones if not z[0]):
-            return "inside an exclusion zone"
+        for z in self._fence_zones():  # PX4: every zone must pass (inside each inclusion, outside each exclusion)
+            if _inside(z, pos) != z[0]:
+                return "outside the inclusion fence" if z[0] else "inside an exclusion zone"
         return ""
 
     def check_geofence(self, pos: Vec3) -> None:

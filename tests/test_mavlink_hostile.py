@@ -247,16 +247,20 @@ def test_non_finite_and_absurd_command_params_are_answered_and_refused(vehicles)
             (M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -inf),
             (M.MAV_CMD_REQUEST_MESSAGE, inf),
             (M.MAV_CMD_DO_SET_MODE, 1, inf),
-            (M.MAV_CMD_COMPONENT_ARM_DISARM, 0.5),
-            (M.MAV_CMD_COMPONENT_ARM_DISARM, inf),
-            (M.MAV_CMD_COMPONENT_ARM_DISARM, NAN),
             (M.MAV_CMD_DO_CHANGE_SPEED, 1, inf),
-            (M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, inf),
         ]
-        for cmd, *params in denied:
+        # PX4's answers: ARM_DISARM param1 is rounded, anything but 0 or 1 is UNSUPPORTED; a take-off that
+        # cannot be flown is a refused mode change (TEMPORARILY_REJECTED)
+        refused = [(M.MAV_RESULT_DENIED, c) for c in denied] + [
+            (M.MAV_RESULT_UNSUPPORTED, (M.MAV_CMD_COMPONENT_ARM_DISARM, 1.5)),
+            (M.MAV_RESULT_UNSUPPORTED, (M.MAV_CMD_COMPONENT_ARM_DISARM, inf)),
+            (M.MAV_RESULT_UNSUPPORTED, (M.MAV_CMD_COMPONENT_ARM_DISARM, NAN)),
+            (M.MAV_RESULT_TEMPORARILY_REJECTED, (M.MAV_CMD_NAV_TAKEOFF, NAN, NAN, NAN, NAN, NAN, NAN, inf)),
+        ]
+        for want, (cmd, *params) in refused:
             ack = gcs.command_long(cmd, *params)
             assert ack is not None, (cmd, params)
-            assert ack.result == M.MAV_RESULT_DENIED, (cmd, params, ack.result)
+            assert ack.result == want, (cmd, params, ack.result)
         hb = gcs.wait("HEARTBEAT", 3.0)
         assert hb is not None and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
         assert gcs.wait("GLOBAL_POSITION_INT", 3.0) is not None  # the -inf interval did not switch it off

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import pymap3d
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
-from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError, ActionResult
 from mavsdk.asyncio.plugins.geofence import Circle, FenceType, GeofenceAsync, GeofenceData, Point, Polygon
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionError, MissionItem, MissionPlan
 from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
@@ -259,9 +259,13 @@ def test_arm_takeoff_hold_land_autodisarm_and_modes(vehicles):
             want = [FlightMode.TAKEOFF, FlightMode.HOLD, FlightMode.LAND]
             it = iter(seq)
             assert all(any(m == w for m in it) for w in want), seq
-            # take-off refused while the vehicle is not ready: covered by the QGC test; disarmed land is refused
-            with pytest.raises(Exception):  # noqa: B017 - ActionError(COMMAND_DENIED)
-                await d.action.land()
+            # back in Hold after the auto-disarm (PX4's UserModeIntention); Land on the ground is accepted as
+            # PX4 does, and then arming is refused (Land prevents arming): MAVSDK shows COMMAND_DENIED
+            assert await d.tel.flight_mode() == FlightMode.HOLD
+            await d.action.land()
+            with pytest.raises(ActionError) as err:
+                await d.action.arm()
+            assert err.value.result == ActionResult.COMMAND_DENIED
 
     run(body(), 90)
 

@@ -91,7 +91,7 @@ def test_preflight_auto_disarm_and_offboard_loss(vehicles):
         # offboard: refused without a setpoint, accepted with one, falls back to Hold when they stop
         take_off(gcs)
         ack = gcs.command_long(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
-        assert ack.result == M.MAV_RESULT_DENIED
+        assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED  # PX4: a refused mode change
         sp = M.MAVLink_set_position_target_local_ned_message(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b110111111000,
                                                              3.0, 0.0, -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
         gcs.send(sp)

@@ -4,8 +4,9 @@ Supported: arm/disarm (p2 21196 forces: arm without checks, disarm in the air = 
 all-NaN form uses MIS_TAKEOFF_ALT; QGC's p7 is the target altitude AMSL), land, return, DO_REPOSITION (goto
 and hold; all-NaN position = pause here), DO_CHANGE_SPEED, DO_SET_MISSION_CURRENT, MISSION_START,
 DO_SET_MODE, flight termination, REQUEST_MESSAGE, SET_MESSAGE_INTERVAL / GET_MESSAGE_INTERVAL (per link),
-REQUEST_AUTOPILOT_CAPABILITIES and the legacy GET_HOME_POSITION. Refusals are DENIED (PX4 would not do it)
-or TEMPORARILY_REJECTED (not now: e.g. take-off before the estimator is aligned); anything else UNSUPPORTED.
+REQUEST_AUTOPILOT_CAPABILITIES and the legacy GET_HOME_POSITION. Result codes are PX4's (Commander::handle_command):
+a refused arm, disarm or mode change is TEMPORARILY_REJECTED, a bad parameter DENIED, an unknown command or
+an ARM_DISARM param1 that rounds to neither 0 nor 1 UNSUPPORTED.
 """
 
 from __future__ import annotations
@@ -25,7 +26,6 @@ TEMP_REJECTED = M.MAV_RESULT_TEMPORARILY_REJECTED
 DENIED = M.MAV_RESULT_DENIED
 UNSUPPORTED = M.MAV_RESULT_UNSUPPORTED
 FAILED = M.MAV_RESULT_FAILED
-NOT_READY_WORDS = ("not aligned", "no sensor data", "no 3D GPS")
 
 # PX4 v1.15.0, official release: major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_OFFICIAL
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | M.FIRMWARE_VERSION_TYPE_OFFICIAL
@@ -76,6 +76,13 @@ def autopilot_version_msg():
         [0] * 8, [0] * 8, VENDOR_ID, PRODUCT_ID, UID, [0] * 18)
 
 
+def round_half_away(v: float) -> int | None:
+    """C's lroundf for the values a command may carry; None for NaN and infinities."""
+    if v is None or not math.isfinite(v) or abs(v) > 2**31:
+        return None
+    return int(math.copysign(math.floor(abs(v) + 0.5), v))
+
+
 def _nan(v: float) -> bool:
     return v is None or math.isnan(v)
 
@@ -117,7 +124,7 @@ class CommandService:
         h = self.handlers.get(cmd.command)
         self._after_ack = []
         if h is None:
-            result, why = UNSUPPORTED, ""
+            result, why = UNSUPPORTED, ""  # PX4 (and MAVSDK shows it as CommandUnsupported)
         else:
             try:
                 result, why = h(link, cmd)
@@ -127,15 +134,16 @@ class CommandService:
         for m in self._after_ack:
             self.s.send(link, m)
         self._after_ack = []
-        if why and result in (DENIED, TEMP_REJECTED, FAILED):
+        if why and result in (DENIED, TEMP_REJECTED, FAILED, UNSUPPORTED):
             self.s.statustext("warning", why)
 
     def _result(self, ok_why: tuple[bool, str], what: str) -> tuple[int, str]:
+        """PX4's answer to a refused arm, disarm or mode change (take-off, land, return, Hold...) is
+        TEMPORARILY_REJECTED (Commander::handle_command: a denied transition), with the reason in STATUSTEXT."""
         ok, why = ok_why
         if ok:
             return ACCEPTED, ""
-        not_ready = any(w in why for w in NOT_READY_WORDS)
-        return (TEMP_REJECTED if not_ready else DENIED), f"{what} refused: {why}"
+        return TEMP_REJECTED, f"{what} refused: {why}"
 
     def _alt_rel(self, cmd: Cmd) -> float:
         """The command's altitude above home (NaN when not given)."""
@@ -145,16 +153,18 @@ class CommandService:
 
     # ------------------------------------------------------------------ flight
     def arm_disarm(self, link, cmd: Cmd) -> tuple[int, str]:
-        if cmd.p1 not in (0.0, 1.0):  # PX4: 1 arm, 0 disarm, anything else (NaN, inf, 0.5, -1) is refused
-            return DENIED, f"arming refused: param1 {cmd.p1} is neither 0 (disarm) nor 1 (arm)"
-        force = _finite(cmd.p2) and int(cmd.p2) == FORCE_MAGIC
+        # PX4 rounds param1 (lroundf): 1 arms, 0 disarms; anything else is UNSUPPORTED with a critical text
+        action = round_half_away(cmd.p1)
+        if action not in (0, 1):
+            return UNSUPPORTED, f"Unsupported ARM_DISARM param: {cmd.p1:.3f}"
+        force = round_half_away(cmd.p2) == FORCE_MAGIC
         ap = self.s.ap
-        if cmd.p1 == 1.0:
+        if action == 1:
             if not force:
                 if not self.s.estimator_ok():
                     return TEMP_REJECTED, "arming refused: estimator not aligned yet"
                 if self.s.battery.charge_state >= 3:
-                    return DENIED, "arming refused: battery critical"
+                    return TEMP_REJECTED, "arming refused: battery critical"
             return self._result(ap.arm(force=force), "arming")
         return self._result(ap.disarm(force=force, reason="killed" if force and not ap.landed else ""),
                             "disarming")
@@ -167,7 +177,7 @@ class CommandService:
             return ACCEPTED, ""  # a retry of the take-off in progress
         alt = self._alt_rel(cmd)
         if math.isinf(alt):
-            return DENIED, "take-off refused: altitude is not finite"
+            return TEMP_REJECTED, "take-off refused: altitude is not finite"
         return self._result(ap.takeoff(None if math.isnan(alt) else alt), "take-off")
 
     def land(self, link, cmd: Cmd) -> tuple[int, str]:
@@ -187,8 +197,10 @@ class CommandService:
 
     def reposition(self, link, cmd: Cmd) -> tuple[int, str]:
         ap = self.s.ap
+        if not _finite(cmd.p2) or int(cmd.p2) != M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE:
+            return UNSUPPORTED, ""  # PX4: only "switch to Hold and go there" (bit 0 set, nothing else)
         if not ap.armed or ap.landed:
-            return DENIED, "reposition refused: not flying"
+            return self._result(ap.set_mode("HOLD"), "reposition")  # PX4: accepted, Hold on the ground
         alt = self._alt_rel(cmd)
         if _nan(cmd.lat) and _nan(cmd.lon) and math.isnan(alt):
             return self._result(ap.set_mode("HOLD"), "hold")  # all NaN: pause where it is
@@ -230,7 +242,7 @@ class CommandService:
     def set_mode(self, link, cmd: Cmd) -> tuple[int, str]:
         mode, asked = mode_from_command(cmd.p1, cmd.p2, cmd.p3)
         if mode is None:
-            return DENIED, f"mode {asked} is not available"
+            return TEMP_REJECTED, f"mode {asked} is not available"  # PX4: "Unsupported auto mode", rejected
         return self.s.change_mode(mode)
 
     def terminate(self, link, cmd: Cmd) -> tuple[int, str]:

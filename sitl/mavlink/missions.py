@@ -42,7 +42,9 @@ FIELD_ERRORS = {
     "param4": M.MAV_MISSION_INVALID_PARAM4,
 }
 # MISSION_STATE
-STATE_NO_MISSION, STATE_NOT_STARTED, STATE_ACTIVE, STATE_PAUSED, STATE_COMPLETE = 1, 2, 3, 4, 5
+STATE_UNKNOWN, STATE_NO_MISSION, STATE_NOT_STARTED, STATE_ACTIVE, STATE_PAUSED, STATE_COMPLETE = 0, 1, 2, 3, 4, 5
+UINT16_MAX = 65535
+REACHED_REPEATS = 10  # PX4 repeats the last MISSION_ITEM_REACHED this often with the periodic MISSION_CURRENT
 
 
 @dataclass
@@ -86,6 +88,9 @@ class MissionService:
         self.uploads_refused = 0
         self._pending_reached: list[int] = []
         self._current_dirty = False
+        self._last_reached = -1
+        self._reached_repeats = 0
+        self._repeat_wall = 0.0
         server.ap.listeners_reached.append(self._on_reached)
         server.ap.listeners_mode.append(lambda _mode: self._mark())
 
@@ -107,11 +112,15 @@ class MissionService:
             ap.mission = new
             if ap.nav is not None:
                 ap.nav.mission = new
+            if mission_type == MISSION_TYPE_FENCE:
+                ap.refresh_fence()
         self._mark()
 
     # ------------------------------------------------------------------ progress
     def _on_reached(self, seq: int) -> None:
         self._pending_reached.append(seq)
+        self._last_reached = seq
+        self._reached_repeats = 0
         self._current_dirty = True
 
     def _mark(self) -> None:
@@ -124,24 +133,30 @@ class MissionService:
         return ap.mission_seq
 
     def mission_state(self) -> int:
+        """PX4's MISSION_CURRENT.mission_state (MavlinkMissionManager::get_mission_state): UNKNOWN without a
+        mission; NOT_STARTED until the first item is reached; COMPLETE once finished; else ACTIVE in Mission
+        mode, PAUSED in Hold, UNKNOWN in any other mode (a return, a landing)."""
         ap = self.s.ap
         if not ap.mission.items:
-            return STATE_NO_MISSION
+            return STATE_UNKNOWN
+        if ap.seq_reached < 0:
+            return STATE_NOT_STARTED
         if ap.mission_finished:
             return STATE_COMPLETE
-        started = ap.nav is not None or ap._pre_mission
-        if ap.mode == "MISSION" and ap.armed:
+        if ap.mode == "MISSION":
             return STATE_ACTIVE
-        if started and ap.armed and not ap.landed:
+        if ap.mode == "HOLD":
             return STATE_PAUSED
-        return STATE_NOT_STARTED
+        return STATE_UNKNOWN
 
     def mission_current_msg(self):
+        """MISSION_CURRENT as PX4 fills it: total = item count (UINT16_MAX without a mission), mission_state, and
+        mission_mode left 0 (unknown: PX4 does not fill it). PX4 also sends the CRC32 ids of the three stored
+        sets; the MAVLink dialect this vehicle is built on has no such fields yet."""
         ap = self.s.ap
         total = len(ap.mission.items)
         seq = min(self.current_seq(), max(total - 1, 0))
-        return M.MAVLink_mission_current_message(seq, total, self.mission_state(),
-                                                 1 if ap.mode == "MISSION" else 0)
+        return M.MAVLink_mission_current_message(seq, total if total > 0 else UINT16_MAX, self.mission_state(), 0)
 
     # ------------------------------------------------------------------ protocol
     def handle(self, link, msg) -> None:
@@ -303,6 +318,13 @@ class MissionService:
             for seq in self._pending_reached:
                 self.s.send_all(M.MAVLink_mission_item_reached_message(seq))
             self._pending_reached.clear()
+            self._repeat_wall = now
+        elif self._last_reached >= 0 and self._reached_repeats < REACHED_REPEATS \
+                and now - self._repeat_wall >= 1.0 / max(self.s.speed, 1.0):
+            # PX4 repeats the last MISSION_ITEM_REACHED (up to 10 times, at its slow rate) for lossy links
+            self._reached_repeats += 1
+            self._repeat_wall = now
+            self.s.send_all(M.MAVLink_mission_item_reached_message(self._last_reached))
         if self._current_dirty:
             self._current_dirty = False
             self.s.send_all(self.mission_current_msg())

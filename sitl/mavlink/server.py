@@ -14,7 +14,7 @@ import sys
 import time
 
 from sitl.mavlink import frames
-from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, CommandService, autopilot_version_msg
+from sitl.mavlink.commands import ACCEPTED, TEMP_REJECTED, CommandService, autopilot_version_msg
 from sitl.mavlink.heartbeat_modes import (
     available_modes,
     current_mode,
@@ -128,16 +128,8 @@ class MavlinkServer:
         return self.sim.t_s >= ESTIMATOR_ALIGN_S and self.ap.last_reading is not None
 
     def landed_state(self) -> int:
-        ap = self.ap
-        if not ap.armed or (ap.landed and ap.idle_on_ground):
-            return M.MAV_LANDED_STATE_ON_GROUND
-        ref = ap.last_ref
-        stage = ref.stage if ref is not None else ""
-        if stage == "takeoff" or (ap.landed and not ap.idle_on_ground):
-            return M.MAV_LANDED_STATE_TAKEOFF
-        if stage == "landing" or ap.mode == "LAND" or ap.in_touchdown:
-            return M.MAV_LANDED_STATE_LANDING
-        return M.MAV_LANDED_STATE_IN_AIR
+        """EXTENDED_SYS_STATE.landed_state, from the autopilot's land detector as PX4 reports it."""
+        return getattr(M, "MAV_LANDED_STATE_" + self.ap.landed_state())
 
     def throttle_percent(self) -> int:
         u = self.sim.quad.last_u[0] if self.ap.armed else 0.0
@@ -166,7 +158,7 @@ class MavlinkServer:
     def change_mode(self, mode: str) -> tuple[int, str]:
         ap = self.ap
         if mode == "READY" and ap.armed and not ap.landed:
-            return DENIED, "mode Ready refused: flying"
+            return TEMP_REJECTED, "mode Ready refused: flying"
         if mode in ("TAKEOFF",) and not self.estimator_ok():
             return TEMP_REJECTED, "mode Takeoff refused: estimator not aligned yet"
         if mode == ap.mode and mode in ("HOLD", "RTL", "LAND", "TAKEOFF") and ap.armed:
@@ -176,7 +168,7 @@ class MavlinkServer:
             if mode == "OFFBOARD":
                 self._offboard_wall = self.wall()
             return ACCEPTED, ""
-        return DENIED, f"mode {mode} refused: {why}"
+        return TEMP_REJECTED, f"mode {mode} refused: {why}"  # PX4: a denied mode change
 
     # ------------------------------------------------------------------ message handlers
     def _heartbeat_in(self, link, msg) -> None:
