@@ -35,7 +35,8 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABIL
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
                 | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+                | M.MAV_PROTOCOL_CAPABILITY_FTP)
 VENDOR_ID, PRODUCT_ID = 0x26AC, 0x0011  # what PX4 SITL reports
 UID = 0x53414C494E4153  # "SALINAS"
 
@@ -114,6 +115,17 @@ class CommandService:
         }
         self.counts: dict[int, int] = {}
         self._after_ack: list = []
+        server.register("COMMAND_LONG", self.handle)
+        server.register("COMMAND_INT", self.handle)
+        server.register_request(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, lambda cmd: [autopilot_version_msg()])
+
+    def register(self, command: int, handler) -> None:
+        """Another service serves this command: handler(link, cmd) -> (MAV_RESULT, reason for a refusal)."""
+        self.handlers[command] = handler
+
+    def after_ack(self, msg) -> None:
+        """Send msg right after the COMMAND_ACK of the command being handled."""
+        self._after_ack.append(msg)
 
     # ------------------------------------------------------------------ plumbing
     def handle(self, link, msg) -> None:
@@ -230,7 +242,7 @@ class CommandService:
         seq = int(cmd.p1)
         if not ap.set_mission_current(seq):
             return DENIED, f"mission current refused: no item {seq}"
-        self.s.missions._mark()
+        self.s.missions.mark_current()
         return ACCEPTED, ""
 
     def mission_start(self, link, cmd: Cmd) -> tuple[int, str]:
