@@ -27,7 +27,8 @@ def v():
 
 def test_orbit_circles_clockwise_around_its_centre(v):
     ap = v.server.ap
-    assert command(v, M.MAV_CMD_DO_ORBIT, 10, 2, 0, NAN, NAN, NAN, NAN) == M.MAV_RESULT_DENIED  # on the ground
+    on_ground = command(v, M.MAV_CMD_DO_ORBIT, 10, 2, 0, NAN, NAN, NAN, NAN)
+    assert on_ground == M.MAV_RESULT_TEMPORARILY_REJECTED  # PX4: Orbit's requirements (armed, flying) fail
     airborne(v)
     lat, lon, _ = ap.frame.to_geodetic((15.0, 0.0, 0.0))
     assert command(v, M.MAV_CMD_DO_ORBIT, 8, 2, 0, NAN, lat, lon, ap.home[2] + 6) == M.MAV_RESULT_ACCEPTED
@@ -84,7 +85,8 @@ def sticks(x=0.0, y=0.0, z=0.5, r=0.0):
 
 def test_manual_modes_and_rc_loss(v):
     ap = v.server.ap
-    assert command(v, M.MAV_CMD_DO_SET_MODE, 1, 2, 0) == M.MAV_RESULT_DENIED  # Altitude without sticks
+    no_sticks = command(v, M.MAV_CMD_DO_SET_MODE, 1, 2, 0)  # Altitude without manual control input
+    assert no_sticks == M.MAV_RESULT_TEMPORARILY_REJECTED
     airborne(v)
     yaw0 = ap.yaw
     fly(v, 0.5, sticks())

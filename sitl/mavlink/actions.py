@@ -4,8 +4,8 @@
   1 m/s), p3 yaw behaviour (ORBIT_YAW_BEHAVIOUR; NaN: keep / front to centre), p5/p6 (x/y) centre (NaN or
   INT32_MAX: the current orbit's centre, else where the vehicle is), p7 (z) altitude AMSL whatever the frame
   (PX4's FlightTaskOrbit ignores it; MAVSDK's do_orbit sends AMSL in GLOBAL_RELATIVE_ALT_INT); NaN: keep.
-  DENIED when not flying. PX4's Orbit mode (POSCTL sub 1) with
-  ORBIT_EXECUTION_STATUS streamed at 2 Hz while orbiting.
+  TEMPORARILY_REJECTED when not flying (PX4's answer to a mode whose requirements fail). PX4's Orbit mode
+  (POSCTL sub 1) with ORBIT_EXECUTION_STATUS streamed at 2 Hz while orbiting.
 - FOLLOW_TARGET: the target for Follow Me (AUTO sub 8, PX4's FLW_TGT_* parameters).
 - MANUAL_CONTROL (x, y, r in [-1000, 1000], z in [0, 1000]) -> the sticks of Position, Altitude, Stabilized,
   Acro and Manual; RC loss after COM_RC_LOSS_T (scaled by --speed) -> NAV_RCL_ACT.
@@ -22,7 +22,7 @@ import math
 
 from autopilot.modes import AttitudeSetpoint
 from sitl.mavlink import frames
-from sitl.mavlink.commands import ACCEPTED, DENIED, _nan
+from sitl.mavlink.commands import ACCEPTED, DENIED, TEMP_REJECTED, _nan
 from sitl.mavlink.links import mavlink
 
 M = mavlink
@@ -68,7 +68,8 @@ class ActionService:
         ok, why = ap.start_orbit(center, alt, radius, speed, yaw_b)
         if ok and center is not None:  # report the centre as it was given (no round trip through ENU)
             self.center_ll = (ap.orbit_status()[1], (float(cmd.lat), float(cmd.lon)))
-        return (ACCEPTED, "") if ok else (DENIED, f"orbit refused: {why}")
+        # PX4: a mode whose requirements fail (Orbit needs the vehicle armed and flying) is TEMPORARILY_REJECTED
+        return (ACCEPTED, "") if ok else (TEMP_REJECTED, f"orbit refused: {why}")
 
     def set_home(self, link, cmd) -> tuple[int, str]:
         ap = self.s.ap
