@@ -72,6 +72,7 @@ def vehicle(tmp_path_factory):
     return samples, metrics, log, out, analyze(log, out)
 
 
+@pytest.mark.slow
 def test_metrics_from_the_log_equal_the_runs(vehicle):
     samples, metrics, _, out, result = vehicle
     assert result["kind"] == "vehicle" and result["samples"] == len(samples) and result["complete"]

@@ -37,6 +37,7 @@ def _run(args: list[str]) -> subprocess.CompletedProcess:
                           env={**os.environ, "PYTHONPATH": REPO})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller,wind", [("pid-mpc", "none"), ("pid", "table4")])
 def test_fly_log_analyze_metrics_agree(tmp_path, controller, wind):
     log, run_json, out = tmp_path / "f.mcap", tmp_path / "run.json", tmp_path / "report"

@@ -7,11 +7,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from sitl.campaign import fly_one
 
 PLAN = Path(__file__).resolve().parent.parent / "missions" / "paper_table1.plan"
 
 
+@pytest.mark.slow
 def test_campaign_runs_match_local_flights(tmp_path):
     r = subprocess.run([sys.executable, "-m", "sitl.cli", "campaign", str(PLAN), "--wind", "table3",
                         "--controller", "pid", "--runs", "2", "--workers", "2", "--out", str(tmp_path)],

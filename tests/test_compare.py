@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from sitl.cli import main
 from sitl.compare import CONTROLLERS, markdown, ratios, summarize
 
@@ -14,6 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper_table1.plan"
 
 
+@pytest.mark.slow
 def test_compare_writes_report_json_and_figure(tmp_path, capsys):
     rc = main(["compare", str(PAPER), "--wind", "table4", "--seeds", "1", "--out", str(tmp_path), "--workers", "2"])
     assert rc == 0

@@ -101,6 +101,7 @@ def test_cli_bad_input_one_line_no_traceback(args, needle):
     assert len(lines) == 1 and needle in lines[0], r.stderr
 
 
+@pytest.mark.slow
 def test_pid_mpc_headless_flight_is_deterministic():
     """No wall-time budget in headless runs: the same inputs give the same flight whatever the machine load."""
     _, m1 = fly("pid-mpc", wind="table3", seed=4)

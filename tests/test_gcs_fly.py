@@ -1,4 +1,4 @@
-"""`gcs fly` end to end against `sitl run --speed 10`: the open pattern lands at its control point, the closed
+"""`gcs fly` end to end against `sitl run --speed 30`: the open pattern lands at its control point, the closed
 pattern comes back home, a plan without a landing is brought home by the ground station, and a flight that
 outlasts --timeout exits 7. Where the vehicle ended is checked in the vehicle's own log (truth), not only in
 what the ground station saw."""
@@ -21,6 +21,7 @@ from sitl.testing import vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 LAND_TOLERANCE_M = 1.5
+FLY_SPEED = 30.0  # the pid vehicle holds it with MAVSDK flying; what is checked is in sim time or the log
 
 
 def gcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess:
@@ -65,7 +66,7 @@ def ground_m(a: tuple[float, float], b: tuple[float, float]) -> float:
     return math.hypot(float(e), float(n))
 
 
-def fly(plan: Path, tmp_path: Path, home, timeout_s: float, speed: float = 10):
+def fly(plan: Path, tmp_path: Path, home, timeout_s: float, speed: float = FLY_SPEED):
     log, summary = tmp_path / "vehicle.mcap", tmp_path / "summary.json"
     with vehicle(speed=speed, controller="pid", home=home, log_path=log, startup_timeout_s=60) as v:
         r = gcs("fly", plan, "--url", v.mavsdk_url, "--timeout", timeout_s, "--summary-json", summary,
@@ -74,6 +75,7 @@ def fly(plan: Path, tmp_path: Path, home, timeout_s: float, speed: float = 10):
     return r, s, log
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ecuador_salinas_open.plan", "ecuador_manta_closed.plan"])
 def test_fly_coastline_pattern_ends_where_the_plan_says(name, tmp_path):
     plan = ROOT / "missions" / name
@@ -112,6 +114,7 @@ def _short_plan(tmp_path: Path, home, land: bool) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_plan_without_landing_is_brought_home(tmp_path):
     home = (-2.2100, -80.9610, 2.0)
     plan = _short_plan(tmp_path, home, land=False)
@@ -123,6 +126,7 @@ def test_plan_without_landing_is_brought_home(tmp_path):
     assert ground_m(home[:2], (lat, lon)) <= LAND_TOLERANCE_M
 
 
+@pytest.mark.slow
 def test_flight_longer_than_timeout_exits_7(tmp_path):
     home = (-2.2100, -80.9610, 2.0)
     plan = _short_plan(tmp_path, home, land=True)
@@ -133,6 +137,7 @@ def test_flight_longer_than_timeout_exits_7(tmp_path):
     assert s is None  # no summary for a flight that did not end
 
 
+@pytest.mark.slow
 def test_fly_a_plan_as_qgroundcontrol_writes_it(tmp_path):
     """A plan this project never wrote: QGC's layout and extra fields, 8-decimal coordinates, a speed change,
     a timed loiter and a hold, ending in a land item."""

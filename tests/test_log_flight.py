@@ -68,6 +68,7 @@ def test_log_is_valid_and_complete(flight_log):
     assert span == pytest.approx(metrics["sim_time_s"], abs=0.05)
 
 
+@pytest.mark.slow
 def test_logging_does_not_change_the_flight(tmp_path):
     out = {}
     for name, extra in (("plain", []), ("logged", ["--log", str(tmp_path / "f.mcap")])):

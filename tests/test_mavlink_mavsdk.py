@@ -266,6 +266,7 @@ def test_arm_takeoff_hold_land_autodisarm_and_modes(vehicles):
     run(body(), 90)
 
 
+@pytest.mark.slow
 def test_mission_example_style_pause_resume_finish_and_return(vehicles):
     """MAVSDK's mission example, on a 9-item coastal mission at --speed 5 with the default controller."""
     v = vehicles(speed=5.0, controller="pid-mpc")

@@ -185,6 +185,7 @@ def test_unknown_command_and_set_mode(qgc):
     assert hb is not None, "Hold not shown in the heartbeat"
 
 
+@pytest.mark.slow
 def test_qgc_takeoff_and_landing(qgc):
     home_alt = load_mission(PLAN).home[2]
     ack = qgc.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from mcap.stream_reader import StreamReader
 
 from sitl.log_tools import recover_log
@@ -24,6 +25,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_sigkill_after_8_s_leaves_a_recoverable_log(tmp_path):
     log = tmp_path / "killed.mcap"
     cmd = [sys.executable, "-m", "sitl.cli", "run", "--controller", "pid", "--speed", "1", "--quiet",
