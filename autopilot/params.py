@@ -142,6 +142,7 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_MOVES", I, 8, 1, 100, "", "MPC move blocks over the horizon (decision moves per channel)"),
     _p("MPC_DA_MAX", R, 6.0, 0.0, 30.0, "m/s^2", "Bound on the MPC correction to the PID acceleration"),
     _p("MPC_DYAW_MAX", R, 0.5, 0.0, 10.0, "rad/s", "Bound on the MPC correction to the yaw-rate setpoint"),
+    _p("MPC_QP_EXACT", I, 1, 0, 1, "", "QP: exact unconstrained solution when it is feasible, else OSQP (0: OSQP)"),
 )
 
 PARAMS_BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAM_TABLE}

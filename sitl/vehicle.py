@@ -8,7 +8,8 @@ One thread. The physics is the headless runner's Simulation, stepped on sim time
 sim time = speed x wall time since start; between chunks the links are read (select() wakes the loop as
 soon as a datagram arrives, so commands are answered at once) and the telemetry, transfers and failsafes
 run on the wall clock. When the CPU cannot hold the speed, the loop steps at most MAX_CHUNK_WALL_S worth of
-sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips.
+sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips; it
+then says so on STATUSTEXT and stderr (sitl/pace.py), and prints the factor it held on stop (`held NNx`).
 SIGINT and SIGTERM end it cleanly: the MCAP log is finished with a summary.
 """
 
@@ -23,6 +24,7 @@ import time
 from pathlib import Path
 
 from sitl.cli import CliError, _add_common_flight_args, load_params, load_plan, make_wind, open_recorder
+from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
@@ -183,9 +185,12 @@ def run_vehicle_command(args) -> int:
             recorder.close(summary=summary)
         finally:
             server.close()
+    held = stats.get("achieved_speed", 0.0)
     if not args.quiet:
         print(f"sitl run: stopped ({stop.signal_name or 'done'}) at sim {sim.t_s:.1f} s, "
-              f"held {stats.get('achieved_speed', 0.0):.2f}x, log {log_path}", flush=True)
+              f"held {held:.2f}x, log {log_path}", flush=True)
+    if held < LOW_FRACTION * args.speed and stats.get("wall_time_s", 0.0) >= 1.0:
+        print(f"sitl run: asked for --speed {args.speed:g}, held {held:.2f}x", file=sys.stderr, flush=True)
     return 0
 
 
@@ -214,6 +219,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
     busy_s = 0.0
     chunk_cap = max(1, int(speed * MAX_CHUNK_WALL_S / dt))  # steps worth MAX_CHUNK_WALL_S of sim time
     step_rate = 20000.0  # measured physics steps per CPU second (EWMA), to keep a chunk within the budget
+    pace = PaceMonitor(speed, start_wall, start_sim)
     while not stop.requested:
         max_chunk = max(10, min(chunk_cap, int(step_rate * MAX_CHUNK_WALL_S)))
         now = clock()
@@ -233,6 +239,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 step_rate = 0.8 * step_rate + 0.2 * (n / took)
         server.poll()
         server.tick(clock())
+        _report_pace(pace, server, clock(), sim.t_s)
         busy_s += time.perf_counter() - t_busy
         if duration_s is not None and sim.t_s >= duration_s:
             break
@@ -247,4 +254,12 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 pass
     total_wall = max(clock() - start_wall, 1e-9)
     return {"wall_time_s": total_wall, "achieved_speed": (sim.t_s - start_sim) / total_wall, "slips": slips,
-            "cpu_busy_s": busy_s}
+            "cpu_busy_s": busy_s, "lowest_window_speed": pace.lowest if pace.lowest != float("inf") else None}
+
+
+def _report_pace(pace: PaceMonitor, server, wall: float, sim_t: float) -> None:
+    """When the held speed factor drops below (or is back at) --speed: STATUSTEXT and stderr."""
+    msg = pace.update(wall, sim_t)
+    if msg is not None:
+        server.statustext("warning" if "cannot" in msg else "info", msg)
+        print(f"sitl run: {msg}", file=sys.stderr, flush=True)

@@ -211,7 +211,7 @@ class AdaptivePidMpc:
         prev = np.array(self.delta) + (dss - self._dss_last)
         self._dss_last = dss
         q, lo, hi = qp.vectors(z0, w, dss, prev, np.array(ref.acc_mps2), j)
-        res = qp.solve(q, lo, hi)
+        res = qp.solve_exact(q, lo, hi) if self.params["MPC_QP_EXACT"] else qp.solve(q, lo, hi)
         elapsed = time.perf_counter() - t0
         if gc_was_on:
             gc.enable()

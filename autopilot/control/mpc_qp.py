@@ -21,8 +21,17 @@ The rows are hard. When a wind asks for more than the airframe has (the PID's ow
 outside the cone that the bounded correction cannot bring it back), the QP is infeasible: the controller then
 falls back to the PID for that step (mpc.py), whose tilt clip applies, and counts it.
 
-Set up once; per step only q, l and u change (matrix-vector products with precomputed matrices); P and A
-values are updated in place (fixed sparsity) when the linearisation changes (gains, airframe, weights).
+Set up once; per step only q, l and u change: the per-step data (initial states, disturbance, steady-state and
+previous corrections, reference acceleration and jerk) is written in place into one parameter vector theta,
+and q and the moving bounds are two matrix-vector products with matrices precomputed from the model (no
+per-element Python). P and A values are updated in place (fixed sparsity) when the linearisation changes
+(gains, airframe, weights).
+
+`solve_exact` first tries the exact answer of this small fixed-structure QP: P is positive definite, so the
+unconstrained minimiser x* = -P^-1 q (a precomputed 32 x 32 matrix times q) is THE solution whenever it
+satisfies every constraint (l <= A x* <= u, checked exactly, no tolerance); only when some constraint binds does
+OSQP run (warm-started from the last solution). `solve` is OSQP alone (the reference the fast path is tested
+against, tests/test_mpc_fast.py).
 """
 
 from __future__ import annotations
@@ -166,6 +175,49 @@ class MpcQp:
         self.t_k = kk * cfg.ts_s
         self.az_lo = -0.9 * cfg.g_mps2
         self.az_hi = cfg.az_max_mps2
+        self._build_maps()
+
+    def _build_maps(self) -> None:
+        """theta = [z0_c, w_c, delta_ss_c, delta_prev_c for c in CHANNELS] + a_ref (3) + j_ref (3); then
+        q = Q theta, the free response of a_x, a_y, a_z over the horizon F theta, and the moving bounds
+        B theta (tilt rows, then thrust rows). Also P^-1 for the exact unconstrained minimiser."""
+        N, nu = self.N, self.nu
+        sizes = {c: self.G[c].shape[1] for c in CHANNELS}
+        self.theta_slices: dict[str, tuple[slice, slice, int, int]] = {}
+        o = 0
+        for c in CHANNELS:
+            nz = sizes[c] - 4
+            self.theta_slices[c] = (slice(o, o + nz), slice(o + nz, o + nz + 2), o + nz + 2, o + nz + 3)
+            o += sizes[c]
+        self.o_aref, self.o_jref = o, o + 3
+        n_theta = o + 6
+        self.theta = np.zeros(n_theta)
+        Q = np.zeros((self.n_var, n_theta))
+        F = np.zeros((3 * N, n_theta))
+        for i, c in enumerate(CHANNELS):
+            zs, ws, _, _ = self.theta_slices[c]
+            start = zs.start
+            Q[i * nu:(i + 1) * nu, start:start + sizes[c]] = self.G[c]
+            if i < 3:
+                cc = self.cc[c]
+                rows = slice(i * N, (i + 1) * N)
+                F[rows, zs] = cc.Tx
+                F[rows, ws] = cc.Tw
+                F[rows, self.o_aref + i] = 1.0
+                F[rows, self.o_jref + i] = self.t_k
+        tilt = np.zeros((N * TILT_SIDES, 3 * N))
+        for k in range(N):
+            r = slice(k * TILT_SIDES, (k + 1) * TILT_SIDES)
+            tilt[r, k] = self.tilt_c
+            tilt[r, N + k] = self.tilt_s
+            tilt[r, 2 * N + k] = -self.rho
+        self.Q = Q
+        self.B = np.vstack([tilt @ F, F[2 * N:]])  # (N*TILT_SIDES + N, n_theta)
+        self.F = F
+        self.P_inv = np.linalg.inv(self.P_dense)
+        self.P_inv = 0.5 * (self.P_inv + self.P_inv.T)
+        self._bounds = np.zeros(self.B.shape[0])
+        self._x_exact: np.ndarray | None = None  # last exact solution, the next OSQP solve's warm start
 
     def rebuild(self, models: dict[str, ChannelModel], cfg: QpConfig) -> None:
         """New linearisation or weights (same horizon and moves): update P and A in place."""
@@ -192,24 +244,27 @@ class MpcQp:
                 delta_prev: np.ndarray, a_ref: np.ndarray, j_ref: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, l, u for the current state. z0/w per channel; delta_ss, delta_prev, a_ref, j_ref: (4,) / (3,)."""
-        qs = []
-        free = []
+        th = self.theta
         for i, c in enumerate(CHANNELS):
-            theta = np.concatenate([z0[c], w[c], delta_ss[i:i + 1], delta_prev[i:i + 1]])
-            qs.append(self.G[c] @ theta)
-            if i < 3:
-                cc = self.cc[c]
-                free.append(cc.Tx @ z0[c] + cc.Tw @ w[c] + a_ref[i] + j_ref[i] * self.t_k)
-        q = np.concatenate(qs)
-        fx, fy, fz = free
-        N = self.N
+            zs, ws, i_ss, i_prev = self.theta_slices[c]
+            th[zs] = z0[c]
+            th[ws] = w[c]
+            th[i_ss] = delta_ss[i]
+            th[i_prev] = delta_prev[i]
+        th[self.o_aref:self.o_aref + 3] = a_ref[:3]
+        th[self.o_jref:self.o_jref + 3] = j_ref[:3]
+        return self.vectors_theta(th)
+
+    def vectors_theta(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, l, u from a filled parameter vector (layout: `theta_slices`, `o_aref`, `o_jref`)."""
+        q = self.Q @ theta
+        b = np.dot(self.B, theta, out=self._bounds)
+        nb, nt, N = self.n_var, self.N * TILT_SIDES, self.N
         l, u = self.l.copy(), self.u.copy()
-        nb = self.n_var
-        tilt_free = (np.outer(fx, self.tilt_c) + np.outer(fy, self.tilt_s) - self.rho * fz[:, None]).ravel()
-        u[nb:nb + N * TILT_SIDES] = self.rho * self.cfg.g_mps2 - tilt_free
-        o = nb + N * TILT_SIDES
-        l[o:o + N] = self.az_lo - fz
-        u[o:o + N] = self.az_hi - fz
+        np.subtract(self.rho * self.cfg.g_mps2, b[:nt], out=u[nb:nb + nt])
+        fz = b[nt:]
+        np.subtract(self.az_lo, fz, out=l[nb + nt:nb + nt + N])
+        np.subtract(self.az_hi, fz, out=u[nb + nt:nb + nt + N])
         return q, l, u
 
     def solve(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> QpResult:
@@ -227,10 +282,29 @@ class MpcQp:
             d0 = np.zeros(4)
         return QpResult(ok, status, d0, int(res.info.iter), dt)
 
+    def solve_exact(self, q: np.ndarray, l: np.ndarray, u: np.ndarray) -> QpResult:
+        """The unconstrained minimiser when it is feasible (then it is the QP's exact solution), else OSQP."""
+        t0 = time.perf_counter()
+        x = -(self.P_inv @ q)
+        ax = self.A_dense @ x
+        if bool(np.all(ax >= l)) and bool(np.all(ax <= u)):
+            self._x_exact = x
+            nu = self.nu
+            d0 = np.array([x[0], x[nu], x[2 * nu], x[3 * nu]])
+            return QpResult(True, OSQP_SOLVED, d0, 0, time.perf_counter() - t0)
+        if self._x_exact is not None:
+            # OSQP's own warm start is its last solve; the exact solutions since are the better guess
+            self.solver.warm_start(x=self._x_exact, y=np.zeros(self.n_con))
+            self._x_exact = None
+        res = self.solve(q, l, u)
+        res.solve_s = time.perf_counter() - t0
+        return res
+
     def unconstrained(self, q: np.ndarray) -> np.ndarray:
         """The analytic minimiser -P^-1 q (for tests and checks)."""
         return -np.linalg.solve(self.P_dense, q)
 
     def cold_start(self) -> None:
         """Forget the previous solution (next solve starts from zero)."""
+        self._x_exact = None
         self.solver.warm_start(x=np.zeros(self.n_var), y=np.zeros(self.n_con))
