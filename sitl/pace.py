@@ -29,6 +29,12 @@ class PaceMonitor:
         self.last_report_wall = -1e18
         self.lowest = float("inf")  # lowest windowed factor seen (for the summary)
 
+    def restart(self, wall: float, sim: float) -> None:
+        """Start the window again (after a stall, which is reported on its own); the whole-run factor keeps
+        counting from the start."""
+        self.points.clear()
+        self.points.append((wall, sim))
+
     def window_factor(self) -> float | None:
         """Sim seconds per wall second over the last window, None until a full window has passed."""
         (w0, s0), (w1, s1) = self.points[0], self.points[-1]

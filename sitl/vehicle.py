@@ -10,6 +10,10 @@ soon as a datagram arrives, so commands are answered at once) and the telemetry,
 run on the wall clock. When the CPU cannot hold the speed, the loop steps at most MAX_CHUNK_WALL_S worth of
 sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips; it
 then says so on STATUSTEXT and stderr (sitl/pace.py), and prints the factor it held on stop (`held NNx`).
+Stalls (the process did not run for STALL_WALL_S or more: SIGSTOP, a suspended laptop, swapping): the lost
+wall time is dropped, not flown: sim time resumes where it stopped (resynchronise), so a 3 s stop at --speed 10
+is never 30 s of unobserved flight nor one huge physics step. Each stall is reported on STATUSTEXT (warning)
+and stderr, and counted in the log summary (stalls, stall_lost_s). See docs/links.md.
 SIGINT and SIGTERM end it cleanly: the MCAP log is finished with a summary.
 """
 
@@ -31,6 +35,7 @@ LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
 TICK_S = 0.004  # wall period of the loop when nothing arrives
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
+STALL_WALL_S = 0.5  # a pass of the loop this late means the process was stopped: resynchronise and report
 
 
 def add_run_subparser(subparsers) -> argparse.ArgumentParser:
@@ -48,6 +53,11 @@ def add_run_subparser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds of sim time (default: run until interrupted)")
     p.add_argument("--quiet", action="store_true", help="print only the connection lines and errors")
+    p.add_argument("--require-signing", action="store_true",
+                   help="insist on MAVLink 2 signing (needs --signing-key): unsigned traffic is ignored on every link")
+    from sitl.mavlink.linkfaults import add_link_fault_args
+
+    add_link_fault_args(p)
     return p
 
 
@@ -151,6 +161,8 @@ def run_vehicle_command(args) -> int:
         specs = [parse_url(u) for u in (args.mavlink or DEFAULT_LINKS)]
     except LinkError as exc:
         raise CliError(str(exc)) from None
+    fault_plan = link_fault_plan(args)
+    exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
     sim = build_simulation(args, params)
     battery = Battery(sim.params)
@@ -158,13 +170,13 @@ def run_vehicle_command(args) -> int:
     links: list = []
     try:
         for i, spec in enumerate(specs):
-            links.append(Link(spec, i, key))
+            links.append(Link(spec, i, key, fault_plan.for_port(spec.port)))
     except LinkError as exc:
         for link in links:
             link.close()
         raise CliError(str(exc)) from None
     log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "")
+    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 
@@ -172,6 +184,7 @@ def run_vehicle_command(args) -> int:
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     _forward_solver_interrupts(stop)
     _announce(sim, specs, args, log_path, key is not None)
+    _announce_links(links, exposed)
     stats = {}
     try:
         stats = run_loop(sim, server, args.speed, stop, args.duration)
@@ -206,6 +219,36 @@ def _announce(sim, specs, args, log_path: str, signed: bool) -> None:
             how += f" (QGroundControl: UDP port {spec.port})"
         print(f"  {how}   [vehicle {spec.mode}:{spec.host}:{spec.port}]", flush=True)
     print(f"  log: {log_path}", flush=True)
+    if getattr(args, "ulog", None) is not None:
+        print(f"  ulog: {args.ulog or str(Path(log_path).with_suffix('.ulg'))}", flush=True)
+
+
+def link_fault_plan(args):
+    from sitl.mavlink.linkfaults import LinkFaultError, plan_from_args
+
+    try:
+        return plan_from_args(args)
+    except LinkFaultError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _announce_links(links, exposed: list[str]) -> None:
+    for link in links:
+        if link.injector is not None:
+            print(f"  link faults on {link.spec.mode}:{link.spec.host}:{link.spec.port}: "
+                  f"{link.injector.faults.describe()}", flush=True)
+    for line in exposed:
+        print(line, file=sys.stderr, flush=True)
+
+
+def exposure_warnings(specs, signed: bool, require_signing: bool) -> list[str]:
+    """One line per link reachable from the network (not loopback). --require-signing needs a key."""
+    from sitl.mavlink.exposure import exposure_lines
+
+    try:
+        return exposure_lines(specs, signed, require_signing)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
 
 
 def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = None,
@@ -219,10 +262,19 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
     busy_s = 0.0
     chunk_cap = max(1, int(speed * MAX_CHUNK_WALL_S / dt))  # steps worth MAX_CHUNK_WALL_S of sim time
     step_rate = 20000.0  # measured physics steps per CPU second (EWMA), to keep a chunk within the budget
+    stalls, stall_lost_s = 0, 0.0
+    last = wall0
     pace = PaceMonitor(speed, start_wall, start_sim)
     while not stop.requested:
         max_chunk = max(10, min(chunk_cap, int(step_rate * MAX_CHUNK_WALL_S)))
         now = clock()
+        if now - last >= STALL_WALL_S:  # the process did not run: drop the lost wall time (resynchronise)
+            stalls += 1
+            stall_lost_s += now - last
+            wall0, sim0 = now, sim.t_s
+            report_stall(server, now - last, speed, sim.t_s)
+            pace.restart(now, sim.t_s)  # a stall is reported as one; the held-speed window starts again
+        last = now
         target = sim0 + speed * (now - wall0)
         n = int((target - sim.t_s) / dt + 1e-9)
         t_busy = time.perf_counter()
@@ -246,7 +298,8 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
         elapsed = clock() - start_wall
         server.load_fraction = busy_s / elapsed if elapsed > 0 else 0.0
         t = clock()
-        wait = min(TICK_S - (t - now), server.telemetry.next_deadline() - t)
+        wait = min(TICK_S - (t - now), server.telemetry.next_deadline() - t,
+                   min(link.next_due() for link in server.links) - t)
         if wait > 0:
             try:
                 select.select(fds, [], [], wait)
@@ -254,7 +307,15 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 pass
     total_wall = max(clock() - start_wall, 1e-9)
     return {"wall_time_s": total_wall, "achieved_speed": (sim.t_s - start_sim) / total_wall, "slips": slips,
-            "cpu_busy_s": busy_s, "lowest_window_speed": pace.lowest if pace.lowest != float("inf") else None}
+            "cpu_busy_s": busy_s, "stalls": stalls, "stall_lost_s": stall_lost_s,
+            "lowest_window_speed": pace.lowest if pace.lowest != float("inf") else None}
+
+
+def report_stall(server, lost_wall_s: float, speed: float, sim_t_s: float) -> None:
+    text = (f"stall: {lost_wall_s:.1f} s wall time lost ({lost_wall_s * speed:.1f} s sim at {speed:g}x) dropped, "
+            f"resynchronised at sim {sim_t_s:.1f} s")
+    print(f"sitl run: {text}", file=sys.stderr, flush=True)
+    server.statustext("warning", text)
 
 
 def _report_pace(pace: PaceMonitor, server, wall: float, sim_t: float) -> None:
