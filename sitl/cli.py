@@ -41,6 +41,8 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
     p.add_argument("--log", metavar="OUT.mcap", help="write an MCAP flight log")
     p.add_argument("--ulog", nargs="?", const="", metavar="OUT.ulg",
                    help="also write a PX4 ULog (no file name: next to the --log file, suffix .ulg)")
+    p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
+                   help="serve the flight live to Foxglove (WebSocket; default 127.0.0.1:8765)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -130,10 +132,10 @@ def cmd_fly(args) -> int:
     sim.sinks.append(collector)
     recorder = None
     on_chunk = None
-    if args.log or args.ulog is not None:
+    if args.log or args.ulog is not None or args.foxglove:
         from sitl.headless_mavlink import HeadlessTelemetry
 
-        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog)
+        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove)
         sim.sinks.append(recorder)
         on_chunk = HeadlessTelemetry(sim, recorder).tick  # the MAVLink a vehicle would have sent, logged
     try:
@@ -158,8 +160,9 @@ def mission_lands(mission) -> bool:
     return any(it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) for it in mission.items)
 
 
-def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None):
-    """The flight's log writer: MCAP at ``path`` (None: none), ULog at ``ulog`` ("": next to ``path``)."""
+def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None, foxglove: str | None = None):
+    """The flight's log writer: MCAP at ``path`` (None: none), ULog at ``ulog`` ("": next to ``path``), live
+    Foxglove server at ``foxglove`` (HOST:PORT)."""
     try:
         from sitl.recorder import McapRecorder
     except ImportError:
@@ -179,8 +182,20 @@ def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None
         rec = McapRecorder(path, run_metadata(sim, plan_path), sim.home, ulog=ulog or None)
     except OSError as exc:
         raise CliError(f"{path}: cannot write: {exc.strerror}") from None
+    if foxglove:
+        from sitl.logs.live import parse_address
+
+        try:
+            host, port = parse_address(foxglove)
+        except ValueError as exc:
+            rec.close()
+            raise CliError(str(exc)) from None
+        rec.start_live(host, port)
     if sim.cfg.mission is not None:
+        from sitl.logs.scene import plan_geometry
+
         rec.reference_path(0.0, planned_path_enu(sim.cfg.mission, sim.home))
+        rec.plan_geometry(plan_geometry(sim.cfg.mission, sim.home))
     return rec
 
 

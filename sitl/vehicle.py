@@ -169,7 +169,7 @@ def run_vehicle_command(args) -> int:
             link.close()
         raise CliError(str(exc)) from None
     log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog)
+    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 
@@ -209,6 +209,8 @@ def _announce(sim, specs, args, log_path: str, signed: bool) -> None:
             how += f" (QGroundControl: UDP port {spec.port})"
         print(f"  {how}   [vehicle {spec.mode}:{spec.host}:{spec.port}]", flush=True)
     print(f"  log: {log_path}", flush=True)
+    if getattr(args, "foxglove", None):
+        print(f"  foxglove: ws://{args.foxglove} (Foxglove: Open connection > Foxglove WebSocket)", flush=True)
     if getattr(args, "ulog", None) is not None:
         print(f"  ulog: {args.ulog or str(Path(log_path).with_suffix('.ulg'))}", flush=True)
 

@@ -267,3 +267,18 @@ def test_writer_process_and_direct_write_the_same_messages(tmp_path):
 def test_bad_log_path_fails_in_the_caller(tmp_path):
     with pytest.raises(OSError):
         McapRecorder(str(tmp_path / "no" / "such" / "dir.mcap"), {}, HOME, 0)
+
+
+def test_foxglove_layout_plots_fields_the_schema_has():
+    import pathlib
+    import re
+
+    layout = json.loads((pathlib.Path(__file__).parent.parent / "docs" / "foxglove" / "coastal-sitl.json").read_text())
+    keys = {t.topic: {f.key for f in t.fields} for t in log_schema.SAMPLE_TOPICS}
+    paths = [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
+    assert paths
+    for path in paths:
+        topic, field = re.fullmatch(r"(/[\w/]+)\.(\w+)(\[\d\])?", path).group(1, 2)
+        assert field in keys[topic], path
+    topics = set(layout["configById"]["3D!scene"]["topics"])
+    assert topics <= {t.topic for t in (*log_schema.PROTO_TOPICS, *log_schema.LIVE_TOPICS)}

@@ -5,7 +5,7 @@ child's lifetime is tied to the pipe: if the flight process dies, even by SIGKIL
 the file with what it was sent (the summary then says log_incomplete). The child ignores SIGINT/SIGTERM.
 
 Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
-m(avlink), f(lush), l(ive server), c(lose).
+m(avlink), f(lush), l(ive server), g(eometry), c(lose).
 """
 
 from __future__ import annotations
@@ -119,9 +119,12 @@ class ProcessRecorder:
             self._mav_schema_sent.add(key)
         self._queue("m", (float(t_s), direction, name, msg.to_dict(), schema))
 
-    def start_live(self, host: str, port: int, scene: dict | None = None) -> None:
+    def start_live(self, host: str, port: int, geometry: dict | None = None) -> None:
         """Serve the flight over the Foxglove WebSocket protocol from the writer process."""
-        self._queue("l", (str(host), int(port), scene), now=True)
+        self._queue("l", (str(host), int(port), geometry), now=True)
+
+    def plan_geometry(self, geometry: dict) -> None:
+        self._queue("g", geometry)
 
     def flush(self) -> None:
         """Everything so far to the file's OS buffers (asynchronously, by the writer)."""
@@ -187,8 +190,9 @@ def writer_main() -> None:
                 elif kind == "f":
                     rec.flush()
                 elif kind == "l":
-                    host, port, scene = payload
-                    rec.start_live(host, port, scene)
+                    rec.start_live(*payload)
+                elif kind == "g":
+                    rec.plan_geometry(payload)
                 elif kind == "c":
                     rec.close(payload)
                     return

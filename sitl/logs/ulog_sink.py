@@ -40,6 +40,9 @@ class UlogSink:
     def on_path(self, poses: list) -> None:
         pass
 
+    def on_geometry(self, geometry: dict) -> None:
+        pass
+
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self._x.event(t_s, level, text)
 

@@ -110,7 +110,7 @@ class DirectMcapRecorder:
                                             file_descriptor_set(foxglove_class(t.schema_name)))
         for t in SAMPLE_TOPICS:
             self.ch[t.topic] = self.channel(t.topic, "json", t.schema_name, topic_schema(t))
-        self._sample_ch = [(self.ch[t.topic].log, enc, present) for t, enc, present in ENCODERS]
+        self._sample_ch = [(self.ch[t.topic], enc, present) for t, enc, present in ENCODERS]
         self._mav_ch: dict[tuple[str, str], Any] = {}
         # Reused protobuf messages (only the changing fields are set per sample).
         self._pose = PoseInFrame(frame_id=WORLD_FRAME)
@@ -132,13 +132,18 @@ class DirectMcapRecorder:
         return foxglove.Channel(topic, message_encoding=encoding, context=self.context,
                                 schema=foxglove.Schema(name=schema_name, encoding=schema_enc, data=schema_data))
 
-    def start_live(self, host: str, port: int, scene: dict | None = None) -> Any:
+    def start_live(self, host: str, port: int, geometry: dict | None = None) -> Any:
         """Serve these channels (and the 3D scene) over the Foxglove WebSocket protocol."""
         from sitl.logs.live import LiveServer
 
-        self.live = LiveServer(self, host, port, scene)
+        self.live = LiveServer(self, host, port, geometry)
         self.extra_sinks.append(self.live)
         return self.live
+
+    def plan_geometry(self, geometry: dict) -> None:
+        """The plan's fence and rally points (sitl.logs.scene.plan_geometry) for the live scene."""
+        for sink in self.extra_sinks:
+            sink.on_geometry(geometry)
 
     # ----------------------------------------------------------------------------------------------- helpers
     def log_time_ns(self, t_s: float) -> int:
@@ -161,10 +166,15 @@ class DirectMcapRecorder:
         n = self._n
         self._n = n + 1
         self._last_t_s = s.t_s
-        for log, enc, present in self._sample_ch:
-            if present is None or present(s):
-                log(enc(s), log_time=t_ns)
+        live_only = self._mcap is None  # no file: encode only what a live client subscribed to
+        for ch, enc, present in self._sample_ch:
+            if (present is None or present(s)) and not (live_only and not ch.has_sinks()):
+                ch.log(enc(s), log_time=t_ns)
         pose_due, tf_due, gps_due = n % self._pose_every == 0, n % self._tf_every == 0, n % self._gps_every == 0
+        if live_only:
+            pose_due = pose_due and self.ch["/truth/pose"].has_sinks()
+            tf_due = tf_due and self.ch["/tf"].has_sinks()
+            gps_due = gps_due and self.ch["/truth/gps"].has_sinks()
         if pose_due or tf_due or gps_due:
             sec, nsec = divmod(t_ns, 1_000_000_000)
             pos, q = s.pos_m, s.quat

@@ -140,6 +140,10 @@ class MissionService:
                 rec.reference_path(self.s.sim.t_s, planned_path_enu(new, ap.home))
         else:
             ap.replace_plan_set(new)
+        if self.s.recorder is not None and hasattr(self.s.recorder, "plan_geometry"):  # the live 3D scene
+            from sitl.logs.scene import plan_geometry
+
+            self.s.recorder.plan_geometry(plan_geometry(new, ap.home))
         self.mark_current()
 
     # ------------------------------------------------------------------ progress
