@@ -149,6 +149,10 @@ class MissionService:
             ap.replace_plan_set(new)
             if mission_type == MISSION_TYPE_FENCE:
                 ap.refresh_fence()
+        if self.s.recorder is not None and hasattr(self.s.recorder, "plan_geometry"):  # the live 3D scene
+            from sitl.logs.scene import plan_geometry
+
+            self.s.recorder.plan_geometry(plan_geometry(new, ap.home))
         self.mark_current()
 
     # ------------------------------------------------------------------ progress
