@@ -1,10 +1,12 @@
 """The flight software's plain Python API: arming, flight modes, mission, and the control step.
 
 The MAVLink services (in `sitl/mavlink/`) and the headless runner call only this API. Modes follow PX4's:
-READY (AUTO.READY, on the ground), TAKEOFF (then HOLD at altitude), HOLD (AUTO.LOITER; also pause), MISSION
+HOLD (AUTO.LOITER: where a freshly booted PX4 sits, and the pause), TAKEOFF (then HOLD at altitude), MISSION
 (started on the ground it takes off first; at the end it holds, or lands/returns as the mission says),
-RTL (climb to RTL_RETURN_ALT, fly home, land), LAND, POSCTL (hold position, no sticks in SITL) and OFFBOARD
-(follow an external position setpoint). After a landing the vehicle disarms once COM_DISARM_LAND has passed.
+RTL (climb to RTL_RETURN_ALT, fly home, land), LAND, POSCTL (hold position, no sticks in SITL), OFFBOARD
+(follow an external position setpoint) and READY (AUTO.READY, kept for old scripts). After a landing the
+vehicle disarms once COM_DISARM_LAND has passed and returns to the last mode the user chose that allows arming
+(PX4's UserModeIntention: Takeoff, Land and Return are never restored).
 """
 
 from __future__ import annotations
@@ -26,14 +28,17 @@ from autopilot.mission.model import (
     POSITION_COMMANDS,
     Mission,
 )
+from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
 
-MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD")
+MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", *EXTRA_MODES)
 FENCE_CHECK_S = 0.1
 GF_ACTIONS = {2: "HOLD", 3: "RTL", 5: "LAND"}  # 1 warning only, 4 terminate
 IDLE_RADPS = 120.0  # armed on the ground: rotors turn at idle
 LAND_CONFIRM_S = 0.3
+AUTO_MODES = ("TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "READY")  # PX4 flag_control_auto_enabled
+NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL", "ORBIT", "FOLLOW")  # PX4: modes that prevent arming
 
 
 def _inside(zone, pos: Vec3) -> bool:
@@ -63,7 +68,7 @@ def make_controller(name: str, params, airframe: Airframe | None = None) -> Cont
     raise ValueError(f"unknown controller {name!r} (pid | pid-mpc)")
 
 
-class Autopilot:
+class Autopilot(ModeHooks):
     """Commander + navigator + controller, stepped by the flight loop at the control rate."""
 
     def __init__(self, params, home: tuple[float, float, float], controller: Controller,
@@ -74,7 +79,8 @@ class Autopilot:
         self.controller = controller
         self.mission = mission or Mission()
         self.armed = False
-        self.mode = "READY"
+        self.mode = "HOLD"  # PX4 boots in AUTO.LOITER
+        self.mode_after_disarm = "HOLD"
         self.landed = True
         self.t_s = 0.0
         self.listeners_event: list[Callable[[str, str], None]] = []
@@ -83,6 +89,7 @@ class Autopilot:
         self.nav: MissionNavigator | None = None
         self.mission_seq = 0  # the current item (kept across pause/resume)
         self.mission_finished = False
+        self.seq_reached = -1  # the last mission item reached (-1: none since the mission was loaded)
         self.queue: list = []  # reference elements of the non-mission modes
         self.offboard_sp: RefSample | None = None
         self._pre_mission = False
@@ -102,6 +109,7 @@ class Autopilot:
         self._fence_next_t = 0.0
         self._fence_cache: tuple[int, list] | None = None
         self.fence_breached = False
+        self._init_modes()  # Orbit, Follow Me, sticks, attitude setpoints (autopilot/modes/)
 
     # ------------------------------------------------------------------ events
     def emit(self, level: str, text: str) -> None:
@@ -109,12 +117,18 @@ class Autopilot:
             cb(level, text)
 
     def _reached(self, seq: int) -> None:
+        self.seq_reached = seq
         self.mission_seq = seq + 1 if seq + 1 < len(self.mission.items) else seq
         for cb in self.listeners_reached:
             cb(seq)
 
-    def _set_mode(self, mode: str) -> None:
+    def _set_mode(self, mode: str, user: bool = True) -> None:
+        """Change the flight mode. `user`: the choice is the user's (or the navigator's on the user's behalf),
+        so it is what the vehicle returns to after a disarm; failsafes pass False."""
+        if user and mode not in NOT_RESTORED_AFTER_DISARM:
+            self.mode_after_disarm = mode
         if mode != self.mode:
+            self._mode_left(mode)
             self.mode = mode
             self.emit("info", f"mode: {mode}")
             for cb in self.listeners_mode:
@@ -156,6 +170,20 @@ class Autopilot:
             return isinstance(self.nav.active[0], Touchdown)
         return bool(self.queue) and isinstance(self.queue[0], Touchdown)
 
+    def landed_state(self) -> str:
+        """PX4's EXTENDED_SYS_STATE.landed_state: ON_GROUND while the land detector says landed (arming alone
+        changes nothing), else TAKEOFF / LANDING while an auto mode flies a take-off / landing setpoint, else
+        IN_AIR."""
+        if not self.armed or self.landed:
+            return "ON_GROUND"
+        if self.mode in AUTO_MODES:
+            stage = self.last_ref.stage if self.last_ref is not None else ""
+            if stage == "takeoff":
+                return "TAKEOFF"
+            if stage == "landing" or self.mode == "LAND" or self.in_touchdown:
+                return "LANDING"
+        return "IN_AIR"
+
     def ready_to_fly(self) -> tuple[bool, str]:
         """Pre-arm checks: sensors present, position known."""
         r = self.last_reading
@@ -178,6 +206,8 @@ class Autopilot:
             return False, why
         if not self.landed and not force:
             return False, "not on the ground"
+        if self.mode in ("LAND", "RTL") and not force:
+            return False, f"mode {self.mode} does not allow arming"  # PX4 mode_req_prevent_arming
         self.armed = True
         self.controller.reset()
         self._landed_since = None  # COM_DISARM_LAND counts from a landing, not from an old one
@@ -192,6 +222,7 @@ class Autopilot:
             if self.mission_finished:
                 self.mission_seq = 0
                 self.mission_finished = False
+                self.seq_reached = -1
             self.nav = None
             self.queue = []
         return True, ""
@@ -206,8 +237,7 @@ class Autopilot:
         self.queue = []
         self.pending_takeoff_alt = None
         self.idle_on_ground = False
-        if self.mode not in ("MISSION",):
-            self._set_mode("READY" if self.mode in ("LAND", "RTL", "TAKEOFF") else self.mode)
+        self._set_mode(self.mode_after_disarm)  # PX4 UserModeIntention::onDisarm
         self.emit("info", f"disarmed{': ' + reason if reason else ''}")
         return True, ""
 
@@ -216,6 +246,7 @@ class Autopilot:
         self.mission = mission
         self.mission_seq = 0
         self.mission_finished = False
+        self.seq_reached = -1
         if self.mode == "MISSION" and self.armed:
             self._start_nav(self.t_s, 0)
 
@@ -251,8 +282,17 @@ class Autopilot:
             if self.armed and not self.landed:
                 self._hold_here(t)
             return True, ""
+        if mode == "ORBIT":
+            return self._mode_allowed(mode)  # starts an orbit here
+        if mode in EXTRA_MODES:
+            ok, why = self._mode_allowed(mode)
+            if not ok:
+                return False, why
+            self.queue = []
+            self._set_mode(mode)
+            return True, ""
         if mode == "OFFBOARD":
-            if self.offboard_sp is None:
+            if self.offboard_sp is None and self.offboard_att is None:
                 return False, "no offboard setpoint yet"
             self._set_mode("OFFBOARD")
             return True, ""
@@ -311,7 +351,9 @@ class Autopilot:
 
     def land(self) -> tuple[bool, str]:
         if not self.armed or self.landed:
-            return False, "not flying"
+            self.queue = []  # PX4 accepts Land on the ground: the land detector already says landed
+            self._set_mode("LAND")
+            return True, ""
         p = self.pos
         lim = self._limits()
         seg = plan_chain(self.t_s, [p, (p[0], p[1], 0.0)], lim, self.yaw, "landing", 1)[0]
@@ -323,8 +365,10 @@ class Autopilot:
 
     def return_to_launch(self) -> tuple[bool, str]:
         if not self.armed or self.landed:
-            return False, "not flying"
-        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1)
+            self.queue = []  # PX4 accepts Return on the ground (nothing to fly)
+            self._set_mode("RTL")
+            return True, ""
+        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1, self.return_point)
         self.queue = [*segs, td]
         self._set_mode("RTL")
         return True, ""
@@ -351,6 +395,7 @@ class Autopilot:
         """An external setpoint (SET_POSITION_TARGET_*). pos None: velocity only (the reference position
         moves with the commanded velocity from where the vehicle is)."""
         yaw = self.yaw if yaw_rad is None else yaw_rad
+        self.offboard_kind = "position"
         if pos is None:
             moving = self.offboard_sp is not None and self._offboard_vel_only
             base = self._offboard_ref(self.t_s).pos_m if moving else self.pos
@@ -373,8 +418,10 @@ class Autopilot:
 
     # ------------------------------------------------------------------ geofence
     def _fence_zones(self) -> list:
-        """The fence items as zones in local ENU: (inclusion, "polygon", [(e, n), ...]) or
-        (inclusion, "circle", (e, n, radius)). Rebuilt when the fence list changes."""
+        """The active fence zones in local ENU: (inclusion, "polygon", [(e, n), ...]) or (inclusion, "circle",
+        (e, n, radius)). Rebuilt when the fence list changes. As PX4's Geofence::_updateFence, a zone that
+        does not contain home (e.g. the zero-radius circle at 0, 0 that MAVSDK's geofence example sends)
+        is left out of the active fence, with a critical message; the upload itself is accepted."""
         fence = self.mission.fence
         key = id(fence), len(fence)
         if self._fence_cache is not None and self._fence_cache[0] == key:
@@ -386,15 +433,24 @@ class Autopilot:
             if it.command in (NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_FENCE_POLYGON_VERTEX_EXCLUSION):
                 n = max(int(it.param1) if not math.isnan(it.param1) else 0, 1)
                 verts = [self.frame.horizontal_enu(v.x, v.y) for v in fence[k:k + n]]
-                if len(verts) >= 3:
-                    zones.append((it.command == NAV_FENCE_POLYGON_VERTEX_INCLUSION, "polygon", verts))
+                zone = (it.command == NAV_FENCE_POLYGON_VERTEX_INCLUSION, "polygon", verts)
                 k += n
+                if len(verts) < 3:
+                    continue
             else:
                 e, n_ = self.frame.horizontal_enu(it.x, it.y)
-                zones.append((it.command == NAV_FENCE_CIRCLE_INCLUSION, "circle", (e, n_, it.param1)))
+                zone = (it.command == NAV_FENCE_CIRCLE_INCLUSION, "circle", (e, n_, it.param1))
                 k += 1
+            if _inside(zone, (0.0, 0.0, 0.0)) != zone[0]:
+                self.emit("critical", "Geofence invalid, doesn't contain Home position")
+                continue
+            zones.append(zone)
         self._fence_cache = (key, zones)
         return zones
+
+    def refresh_fence(self) -> None:
+        """Build the active fence now (after an upload), so that a zone without home is reported at once."""
+        self._fence_zones()
 
     def fence_violation(self, pos: Vec3) -> str:
         """Why pos breaks the geofence (uploaded zones, GF_MAX_HOR_DIST, GF_MAX_VER_DIST), or ""."""
@@ -403,12 +459,9 @@ class Autopilot:
             return f"more than {p['GF_MAX_HOR_DIST']:g} m from home"
         if p["GF_MAX_VER_DIST"] > 0 and pos[2] > p["GF_MAX_VER_DIST"]:
             return f"above {p['GF_MAX_VER_DIST']:g} m"
-        zones = self._fence_zones()
-        inclusions = [z for z in zones if z[0]]
-        if inclusions and not any(_inside(z, pos) for z in inclusions):
-            return "outside the inclusion fence"
-        if any(_inside(z, pos) for z in zones if not z[0]):
-            return "inside an exclusion zone"
+        for z in self._fence_zones():  # PX4: every zone must pass (inside each inclusion, outside each exclusion)
+            if _inside(z, pos) != z[0]:
+                return "outside the inclusion fence" if z[0] else "inside an exclusion zone"
         return ""
 
     def check_geofence(self, pos: Vec3) -> None:
@@ -503,9 +556,17 @@ class Autopilot:
         if t >= self._fence_next_t:
             self._fence_next_t = t + FENCE_CHECK_S
             self.check_geofence(s.pos_m)
-        ref = self._reference(t, s)
+        self._check_rc_loss(t)
+        ref = self._point_at_roi(self._reference(t, s), s)
+        att_sp = self._mode_attitude(t, s) if self.armed else None
         if not self.armed:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), s.euler_rad)
+        elif att_sp is not None:  # attitude-level modes (sticks, offboard attitude)
+            out = self._attitude_output(s, att_sp, dt_s)
+            self.idle_on_ground = out is None
+            if out is None:
+                out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
+                self._auto_disarm(t)
         elif self.landed and ref.pos_m[2] <= s.pos_m[2] + 0.02 and ref.vel_mps[2] <= 0.0:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
             self.controller.reset()
@@ -545,6 +606,9 @@ class Autopilot:
                 # PX4 stays in Mission mode and loiters at the end (the navigator's final Hold)
                 self.emit("info", "mission finished" if self.nav.landed else "mission finished, loitering")
             return ref
+        mode_ref = self._mode_reference(t, s)  # Orbit, Follow Me, sticks, attitude setpoints
+        if mode_ref is not None:
+            return mode_ref
         if self.mode == "OFFBOARD" and self.offboard_sp is not None:
             return self._offboard_ref(t)
         if not self.queue:

@@ -8,7 +8,12 @@ One thread. The physics is the headless runner's Simulation, stepped on sim time
 sim time = speed x wall time since start; between chunks the links are read (select() wakes the loop as
 soon as a datagram arrives, so commands are answered at once) and the telemetry, transfers and failsafes
 run on the wall clock. When the CPU cannot hold the speed, the loop steps at most MAX_CHUNK_WALL_S worth of
-sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips.
+sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips; it
+then says so on STATUSTEXT and stderr (sitl/pace.py), and prints the factor it held on stop (`held NNx`).
+Stalls (the process did not run for STALL_WALL_S or more: SIGSTOP, a suspended laptop, swapping): the lost
+wall time is dropped, not flown: sim time resumes where it stopped (resynchronise), so a 3 s stop at --speed 10
+is never 30 s of unobserved flight nor one huge physics step. Each stall is reported on STATUSTEXT (warning)
+and stderr, and counted in the log summary (stalls, stall_lost_s). See docs/links.md.
 SIGINT and SIGTERM end it cleanly: the MCAP log is finished with a summary.
 """
 
@@ -23,12 +28,14 @@ import time
 from pathlib import Path
 
 from sitl.cli import CliError, _add_common_flight_args, load_faults, load_params, load_plan, make_wind, open_recorder
+from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
 TICK_S = 0.004  # wall period of the loop when nothing arrives
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
+STALL_WALL_S = 0.5  # a pass of the loop this late means the process was stopped: resynchronise and report
 
 
 def add_run_subparser(subparsers) -> argparse.ArgumentParser:
@@ -170,7 +177,7 @@ def run_vehicle_command(args) -> int:
             link.close()
         raise CliError(str(exc)) from None
     log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog)
+    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 
@@ -192,9 +199,12 @@ def run_vehicle_command(args) -> int:
             recorder.close(summary=summary)
         finally:
             server.close()
+    held = stats.get("achieved_speed", 0.0)
     if not args.quiet:
         print(f"sitl run: stopped ({stop.signal_name or 'done'}) at sim {sim.t_s:.1f} s, "
-              f"held {stats.get('achieved_speed', 0.0):.2f}x, log {log_path}", flush=True)
+              f"held {held:.2f}x, log {log_path}", flush=True)
+    if held < LOW_FRACTION * args.speed and stats.get("wall_time_s", 0.0) >= 1.0:
+        print(f"sitl run: asked for --speed {args.speed:g}, held {held:.2f}x", file=sys.stderr, flush=True)
     return 0
 
 
@@ -210,6 +220,8 @@ def _announce(sim, specs, args, log_path: str, signed: bool) -> None:
             how += f" (QGroundControl: UDP port {spec.port})"
         print(f"  {how}   [vehicle {spec.mode}:{spec.host}:{spec.port}]", flush=True)
     print(f"  log: {log_path}", flush=True)
+    if getattr(args, "foxglove", None):
+        print(f"  foxglove: ws://{args.foxglove} (Foxglove: Open connection > Foxglove WebSocket)", flush=True)
     if getattr(args, "ulog", None) is not None:
         print(f"  ulog: {args.ulog or str(Path(log_path).with_suffix('.ulg'))}", flush=True)
 
@@ -253,9 +265,19 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
     busy_s = 0.0
     chunk_cap = max(1, int(speed * MAX_CHUNK_WALL_S / dt))  # steps worth MAX_CHUNK_WALL_S of sim time
     step_rate = 20000.0  # measured physics steps per CPU second (EWMA), to keep a chunk within the budget
+    stalls, stall_lost_s = 0, 0.0
+    last = wall0
+    pace = PaceMonitor(speed, start_wall, start_sim)
     while not stop.requested:
         max_chunk = max(10, min(chunk_cap, int(step_rate * MAX_CHUNK_WALL_S)))
         now = clock()
+        if now - last >= STALL_WALL_S:  # the process did not run: drop the lost wall time (resynchronise)
+            stalls += 1
+            stall_lost_s += now - last
+            wall0, sim0 = now, sim.t_s
+            report_stall(server, now - last, speed, sim.t_s)
+            pace.restart(now, sim.t_s)  # a stall is reported as one; the held-speed window starts again
+        last = now
         target = sim0 + speed * (now - wall0)
         n = int((target - sim.t_s) / dt + 1e-9)
         t_busy = time.perf_counter()
@@ -272,6 +294,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 step_rate = 0.8 * step_rate + 0.2 * (n / took)
         server.poll()
         server.tick(clock())
+        _report_pace(pace, server, clock(), sim.t_s)
         busy_s += time.perf_counter() - t_busy
         if duration_s is not None and sim.t_s >= duration_s:
             break
@@ -287,4 +310,20 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 pass
     total_wall = max(clock() - start_wall, 1e-9)
     return {"wall_time_s": total_wall, "achieved_speed": (sim.t_s - start_sim) / total_wall, "slips": slips,
-            "cpu_busy_s": busy_s}
+            "cpu_busy_s": busy_s, "stalls": stalls, "stall_lost_s": stall_lost_s,
+            "lowest_window_speed": pace.lowest if pace.lowest != float("inf") else None}
+
+
+def report_stall(server, lost_wall_s: float, speed: float, sim_t_s: float) -> None:
+    text = (f"stall: {lost_wall_s:.1f} s wall time lost ({lost_wall_s * speed:.1f} s sim at {speed:g}x) dropped, "
+            f"resynchronised at sim {sim_t_s:.1f} s")
+    print(f"sitl run: {text}", file=sys.stderr, flush=True)
+    server.statustext("warning", text)
+
+
+def _report_pace(pace: PaceMonitor, server, wall: float, sim_t: float) -> None:
+    """When the held speed factor drops below (or is back at) --speed: STATUSTEXT and stderr."""
+    msg = pace.update(wall, sim_t)
+    if msg is not None:
+        server.statustext("warning" if "cannot" in msg else "info", msg)
+        print(f"sitl run: {msg}", file=sys.stderr, flush=True)

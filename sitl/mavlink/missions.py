@@ -5,7 +5,9 @@ mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requ
 own wall-clock timeout (RETRY_S, longer when the measured round trip is: MAVSDK never resends an item by
 itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence
 from it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no
-extra request either: each one would spend the client's retry budget); a MISSION_COUNT from the same sender
+extra request either: each one would spend the client's retry budget), except an item older than the last
+one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores requests
+beyond the one it expects, so the vehicle asks for the item after the stale one; a MISSION_COUNT from the same sender
 starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it is a
 client that gave up and restarted). Beyond PX4: the final MISSION_ACK is repeated
 (ACK_REPEAT_S) until the sender starts something else, because MAVSDK does not resend the last item when that
@@ -52,7 +54,9 @@ FIELD_ERRORS = {
     "param4": M.MAV_MISSION_INVALID_PARAM4,
 }
 # MISSION_STATE
-STATE_NO_MISSION, STATE_NOT_STARTED, STATE_ACTIVE, STATE_PAUSED, STATE_COMPLETE = 1, 2, 3, 4, 5
+STATE_UNKNOWN, STATE_NO_MISSION, STATE_NOT_STARTED, STATE_ACTIVE, STATE_PAUSED, STATE_COMPLETE = 0, 1, 2, 3, 4, 5
+UINT16_MAX = 65535
+REACHED_REPEATS = 10  # PX4 repeats the last MISSION_ITEM_REACHED this often with the periodic MISSION_CURRENT
 
 
 @dataclass
@@ -116,6 +120,9 @@ class MissionService:
         self.uploads_refused = 0
         self._pending_reached: list[int] = []
         self._current_dirty = False
+        self._last_reached = -1
+        self._reached_repeats = 0
+        self._repeat_wall = 0.0
         server.ap.listeners_reached.append(self._on_reached)
         server.ap.listeners_mode.append(lambda _mode: self.mark_current())
         for t in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
@@ -140,11 +147,19 @@ class MissionService:
                 rec.reference_path(self.s.sim.t_s, planned_path_enu(new, ap.home))
         else:
             ap.replace_plan_set(new)
+            if mission_type == MISSION_TYPE_FENCE:
+                ap.refresh_fence()
+        if self.s.recorder is not None and hasattr(self.s.recorder, "plan_geometry"):  # the live 3D scene
+            from sitl.logs.scene import plan_geometry
+
+            self.s.recorder.plan_geometry(plan_geometry(new, ap.home))
         self.mark_current()
 
     # ------------------------------------------------------------------ progress
     def _on_reached(self, seq: int) -> None:
         self._pending_reached.append(seq)
+        self._last_reached = seq
+        self._reached_repeats = 0
         self._current_dirty = True
 
     def mark_current(self) -> None:
@@ -158,24 +173,30 @@ class MissionService:
         return ap.mission_seq
 
     def mission_state(self) -> int:
+        """PX4's MISSION_CURRENT.mission_state (MavlinkMissionManager::get_mission_state): UNKNOWN without a
+        mission; NOT_STARTED until the first item is reached; COMPLETE once finished; else ACTIVE in Mission
+        mode, PAUSED in Hold, UNKNOWN in any other mode (a return, a landing)."""
         ap = self.s.ap
         if not ap.mission.items:
-            return STATE_NO_MISSION
+            return STATE_UNKNOWN
+        if ap.seq_reached < 0:
+            return STATE_NOT_STARTED
         if ap.mission_finished:
             return STATE_COMPLETE
-        started = ap.mission_started
-        if ap.mode == "MISSION" and ap.armed:
+        if ap.mode == "MISSION":
             return STATE_ACTIVE
-        if started and ap.armed and not ap.landed:
+        if ap.mode == "HOLD":
             return STATE_PAUSED
-        return STATE_NOT_STARTED
+        return STATE_UNKNOWN
 
     def mission_current_msg(self):
+        """MISSION_CURRENT as PX4 fills it: total = item count (UINT16_MAX without a mission), mission_state, and
+        mission_mode left 0 (unknown: PX4 does not fill it). PX4 also sends the CRC32 ids of the three stored
+        sets; the MAVLink dialect this vehicle is built on has no such fields yet."""
         ap = self.s.ap
         total = len(ap.mission.items)
         seq = min(self.current_seq(), max(total - 1, 0))
-        return M.MAVLink_mission_current_message(seq, total, self.mission_state(),
-                                                 1 if ap.mode == "MISSION" else 0)
+        return M.MAVLink_mission_current_message(seq, total if total > 0 else UINT16_MAX, self.mission_state(), 0)
 
     # ------------------------------------------------------------------ protocol
     def handle(self, link, msg) -> None:
@@ -271,7 +292,12 @@ class MissionService:
         up.last_rx_wall = now
         seq = int(msg.seq)
         if seq != up.next_seq:
-            self.duplicates_ignored += 1  # a duplicate, late or reordered item: the retry timer asks again
+            self.duplicates_ignored += 1  # a duplicate, late or reordered item: not stored
+            if seq < up.next_seq - 1:
+                # the sender went back (it answered a stale request: MAVSDK then waits for exactly seq + 1 and
+                # ignores anything higher): ask for seq + 1 to walk it forward again
+                self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq + 1,
+                                                                          up.mission_type))
             return
         if up.retries == 0:
             rtt = now - up.first_request_wall
@@ -365,6 +391,13 @@ class MissionService:
             for seq in self._pending_reached:
                 self.s.send_all(M.MAVLink_mission_item_reached_message(seq))
             self._pending_reached.clear()
+            self._repeat_wall = now
+        elif self._last_reached >= 0 and self._reached_repeats < REACHED_REPEATS \
+                and now - self._repeat_wall >= 1.0 / max(self.s.speed, 1.0):
+            # PX4 repeats the last MISSION_ITEM_REACHED (up to 10 times, at its slow rate) for lossy links
+            self._reached_repeats += 1
+            self._repeat_wall = now
+            self.s.send_all(M.MAVLink_mission_item_reached_message(self._last_reached))
         if self._current_dirty:
             self._current_dirty = False
             self.s.send_all(self.mission_current_msg())

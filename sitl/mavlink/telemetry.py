@@ -46,6 +46,7 @@ STREAMS: tuple[tuple[int, str, float | None], ...] = (
 )
 # streams other services register (their builders live there): id -> default interval, for tools and benches
 SERVICE_STREAMS_S: dict[int, float] = {M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5,
+                                       M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.5,
                                        M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0}  # sensor_streams.py
 DEFAULT_INTERVALS_S: dict[int, float] = {i: iv for i, _, iv in STREAMS if iv is not None} | SERVICE_STREAMS_S
 
@@ -277,7 +278,7 @@ class TelemetryService:
         return M.MAVLink_altitude_message(self._usec(), alt, alt, -up, up, math.nan, math.nan)
 
     def home_position(self):
-        lat, lon, alt = self.s.ap.home
+        lat, lon, alt = self.s.ap.home_position
         return M.MAVLink_home_position_message(
             frames.deg_to_e7(lat), frames.deg_to_e7(lon), frames.m_to_mm(alt), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
             0.0, 0.0, 0.0, self._usec())
