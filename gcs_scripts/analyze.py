@@ -268,6 +268,8 @@ def _vehicle_outputs(log: FlightLog, records: list[dict[str, Any]], out_dir: str
                     (f"Δ{axis} [m]", [(dev_plot[:, i], "", "C2")]),
                     (f"Δ{angle} [rad]", [(att_dev_plot[:, j], "", "C3")])], spans, files)
 
+    if all(r.get("est_pos_m") is not None for r in records):
+        _estimate_plot(out_dir, t, records, pos, eul, spans, files)
     _write_csv(out_dir, "position.csv",
                ["t_s", "x_m", "y_m", "z_m", "ref_x_m", "ref_y_m", "ref_z_m", "dev_x_m", "dev_y_m", "dev_z_m",
                 "vx_mps", "vy_mps", "vz_mps", "stage", "leg", "in_mission"],
@@ -284,6 +286,20 @@ def _vehicle_outputs(log: FlightLog, records: list[dict[str, Any]], out_dir: str
     _write_csv(out_dir, "wind.csv",
                ["t_s", "wind_x_mps", "wind_y_mps", "wind_z_mps", "force_x_n", "force_y_n", "force_z_n"],
                [t, *wind.T, *force.T], files)
+
+
+def _estimate_plot(out_dir: str, t: np.ndarray, records: list[dict[str, Any]], pos: np.ndarray, eul: np.ndarray,
+                   spans: list[tuple[str, float, float]], files: list[str]) -> None:
+    """Realistic sensing: the onboard estimate (/estimate/state) against the truth, position and attitude."""
+    est = np.array([r["est_pos_m"] for r in records], dtype=float)
+    est_eul = np.array([r["est_euler_rad"] for r in records], dtype=float)
+    _time_plot(out_dir, "estimate_vs_truth.png", "Onboard estimate (EKF) against the truth", t,
+               [(f"{a} [m]", [(pos[:, i], "truth", "C0"), (est[:, i], "estimate", "C1--")])
+                for i, a in enumerate(AXES)]
+               + [(f"{n} [rad]", [(eul[:, i], "truth", "C0"), (est_eul[:, i], "estimate", "C1--")])
+                  for i, n in enumerate(("roll", "pitch", "yaw"))], spans, files)
+    _write_csv(out_dir, "estimate.csv", ["t_s", "est_x_m", "est_y_m", "est_z_m", "est_roll_rad", "est_pitch_rad",
+                                         "est_yaw_rad"], [t, *est.T, *est_eul.T], files)
 
 
 # ------------------------------------------------------------------------------------------- ground logs

@@ -35,6 +35,7 @@ class NullLink:
         self.index = index
         self.intervals: dict[int, float] = {}
         self.spec = None
+        self.injector = None  # no link faults on a link that goes nowhere (the server's RADIO_STATUS ticker asks)
         self.bad_frames = 0  # the server's SYS_STATUS errors_comm sums this over its links
 
     def send(self, msg) -> None:

@@ -50,3 +50,4 @@ def test_fly_log_analyze_metrics_agree(tmp_path, controller, wind):
     got = json.loads((out / "metrics.json").read_text())
     _close(run, got)
     assert (out / "fig09_position_deviation.png").is_file() and (out / "index.md").is_file()
+    assert (out / "estimate_vs_truth.png").is_file()  # realistic sensing, the CLI default
