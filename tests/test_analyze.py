@@ -16,6 +16,7 @@ import pytest
 from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from mcap.writer import CompressionType, Writer
 
+from autopilot.mission.estimation_metrics import add_estimation_error
 from autopilot.mission.metrics import FlightSeries, compute_metrics
 from gcs_scripts.analyze import add_analyze_subparser, analyze, run_analyze
 from sitl.log_tools import synthetic_samples
@@ -48,7 +49,9 @@ def assert_close(a, b, rel=1e-9, path="metrics"):
 
 
 def run_metrics(samples) -> dict:
-    return json.loads(json.dumps(compute_metrics(FlightSeries.from_records(samples), dict(META))))
+    """As the flight loop's run_metrics: the metrics plus, for samples with an estimate, estimation_error."""
+    return json.loads(json.dumps(add_estimation_error(compute_metrics(FlightSeries.from_records(samples),
+                                                                      dict(META)), samples)))
 
 
 def write_vehicle_log(path: str, samples, summary: dict | None) -> None:
@@ -112,8 +115,9 @@ def test_truncated_vehicle_log_is_analysed_up_to_its_last_chunk(vehicle, tmp_pat
     n = result["samples"]
     assert not result["complete"] and 0 < n < len(samples)
     # no summary in a killed log: wall time is unknown, the rest equals the metrics of the surviving samples
-    expected = json.loads(json.dumps(compute_metrics(FlightSeries.from_records(samples[:n]),
-                                                     {**META, "wall_time_s": None, "mpc": None})))
+    expected = json.loads(json.dumps(add_estimation_error(
+        compute_metrics(FlightSeries.from_records(samples[:n]), {**META, "wall_time_s": None, "mpc": None}),
+        samples[:n])))
     assert_close(expected, result["metrics"])
 
 
@@ -179,7 +183,8 @@ def test_ground_log_track_attitude_and_null_metrics(tmp_path, vehicle):
     d = att[:, 3] - (math.pi / 2 - yaw)  # NED heading -> ENU yaw, up to whole turns
     np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-12)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics) == set(vehicle[1])  # same keys as a vehicle log's metrics
+    # same keys as a vehicle log's metrics, less the estimator's (a ground log has no truth to compare with)
+    assert set(metrics) == set(vehicle[1]) - {"sensors", "estimation_error"}
     assert metrics["deviation_m"]["mean_abs"] is None and metrics["sim_time_s"] is None
     assert metrics["rotor_rpm"] == {"min": None, "max": None}
     assert metrics["landed"] is True
