@@ -43,6 +43,8 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
                    help="also write a PX4 ULog (no file name: next to the --log file, suffix .ulg)")
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
                    help="serve the flight live to Foxglove (WebSocket; default 127.0.0.1:8765)")
+    p.add_argument("--core", choices=["python", "numba"], default=None,
+                   help="dynamics core: python (reference) or numba (compiled); default $SITL_CORE or python")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -122,6 +124,8 @@ def cmd_fly(args) -> int:
     wind = make_wind(args.wind, args.seed)
     cfg = SimConfig(mission=mission, wind=args.wind, controller=args.controller, seed=args.seed, dt_s=args.dt,
                     integrator=args.integrator, params=params, mission_name=Path(args.plan).name)
+    if getattr(args, "core", None):
+        cfg.core = args.core
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:

@@ -12,6 +12,7 @@ numpy SeedSequence spawned per consumer, and nothing reads the wall clock here.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,8 @@ from autopilot.control.base import Airframe
 from autopilot.mission.model import Mission
 from autopilot.params import ParamStore
 from autopilot.types import RefSample
-from sitl.dynamics.quadrotor import QuadParams, Quadrotor
+from sitl.dynamics.quadrotor import QuadParams
+from sitl.dynamics.quadrotor_compiled import make_quadrotor
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample, SampleSink
 from sitl.sensors import SensorModel
 from sitl.wind.base import NoWind, WindModel
@@ -49,6 +51,9 @@ class SimConfig:
     home: tuple[float, float, float] | None = None
     params: dict = field(default_factory=dict)
     mission_name: str = ""
+    # dynamics core: "python" (the readable reference) or "numba" (compiled, sitl/dynamics/kernels.py; equal
+    # results); the default comes from SITL_CORE
+    core: str = field(default_factory=lambda: os.environ.get("SITL_CORE", "python"))
 
 
 class Simulation:
@@ -62,7 +67,7 @@ class Simulation:
         seeds = np.random.SeedSequence(cfg.seed).spawn(2)
         self.rng_sensors = np.random.default_rng(seeds[0])
         self.home = cfg.home or (cfg.mission.home if cfg.mission and cfg.mission.home else DEFAULT_HOME)
-        self.quad = Quadrotor(QuadParams.from_params(self.params), cfg.integrator)
+        self.quad = make_quadrotor(cfg.core, QuadParams.from_params(self.params), cfg.integrator)
         self.wind = wind if wind is not None else load_wind_model(cfg.wind, cfg.seed)
         self.sensors = SensorModel(self.params, self.rng_sensors)
         controller = make_controller(cfg.controller, self.params, Airframe.from_params(self.params))

@@ -130,6 +130,8 @@ def build_simulation(args, params: dict):
     cfg = SimConfig(mission=mission, wind=args.wind, controller=controller, seed=args.seed, dt_s=args.dt,
                     home=parse_home(args.home), params=params,
                     mission_name=Path(args.mission).name if args.mission else "")
+    if getattr(args, "core", None):
+        cfg.core = args.core
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:

@@ -1,0 +1,117 @@
+"""`CompiledQuadrotor`: the quadrotor of `sitl/dynamics/quadrotor.py` (the readable reference, eq. 1-5) with its
+step in the numba kernel `sitl/dynamics/kernels.py: quad_step`, state in two plain float arrays.
+
+Same interface and public state as `Quadrotor` (properties read and write the arrays), so the sensors, the
+log and the MAVLink services see no difference. tests/test_compiled_core.py holds the two equal step by step
+and over whole flights.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from autopilot.types import Quat, Vec3
+from sitl.dynamics import kernels as K
+from sitl.dynamics.quadrotor import QuadParams, Quadrotor, euler_to_quat, quat_to_euler
+
+
+class CompiledQuadrotor:
+    """`Quadrotor` with a compiled step."""
+
+    def __init__(self, params: QuadParams | None = None, integrator: str = "euler",
+                 pos_m: Vec3 = (0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> None:
+        if integrator not in ("euler", "rk4"):
+            raise ValueError(f"unknown integrator {integrator!r} (euler | rk4)")
+        self.integrator = integrator
+        self._mode = K.EULER if integrator == "euler" else K.RK4
+        self.s = np.zeros(K.N_STATE)
+        self.a = np.zeros(K.N_AUX)
+        self.pv = np.zeros(K.N_PARAM)
+        self._lag_key: tuple[float, float] | None = None
+        self.p = params or QuadParams()
+        self.t_s = 0.0
+        self.pos_m = pos_m
+        self.quat = euler_to_quat(0.0, 0.0, yaw_rad)
+        self.on_ground = pos_m[2] <= 0.0
+        self.a[5] = 0.0
+
+    # ------------------------------------------------------------------ parameters
+    @property
+    def p(self) -> QuadParams:
+        return self._p
+
+    @p.setter
+    def p(self, params: QuadParams) -> None:
+        self._p = params
+        q = params
+        self.pv[:15] = (q.mass_kg, q.arm_m, q.kf, q.km, q.ixx, q.iyy, q.izz, q.jr, q.mu[0], q.mu[1], q.mu[2],
+                        q.motor_tau_s, q.w_min_radps, q.w_max_radps, q.g_mps2)
+        self._lag_key = None
+
+    def _lag(self, dt_s: float) -> None:
+        key = (dt_s, self._p.motor_tau_s)
+        if key != self._lag_key:
+            self._lag_key = key
+            tau = self._p.motor_tau_s
+            self.pv[15] = 1.0 - math.exp(-dt_s / tau) if tau > 0.0 else 1.0
+
+    # ------------------------------------------------------------------ state views (tuples, as Quadrotor's)
+    def _get(self, lo: int, hi: int) -> tuple:
+        return tuple(self.s[lo:hi].tolist())
+
+    def _set(self, lo: int, hi: int, v) -> None:
+        self.s[lo:hi] = v
+
+    pos_m = property(lambda self: self._get(0, 3), lambda self, v: self._set(0, 3, v))
+    vel_mps = property(lambda self: self._get(3, 6), lambda self, v: self._set(3, 6, v))
+    quat = property(lambda self: self._get(6, 10), lambda self, v: self._set(6, 10, v))
+    omega_radps = property(lambda self: self._get(10, 13), lambda self, v: self._set(10, 13, v))
+    rotor_radps = property(lambda self: self._get(13, 17), lambda self, v: self._set(13, 17, v))
+    last_force_n = property(lambda self: tuple(self.a[0:3].tolist()))
+    last_accel_body = property(lambda self: tuple(self.a[3:6].tolist()))
+    last_u = property(lambda self: tuple(self.a[6:10].tolist()))
+
+    @property
+    def on_ground(self) -> bool:
+        return bool(self.a[10] != 0.0)
+
+    @on_ground.setter
+    def on_ground(self, v: bool) -> None:
+        self.a[10] = 1.0 if v else 0.0
+
+    # ------------------------------------------------------------------ the model
+    def inputs(self, w: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+        return Quadrotor.inputs(self, w)  # type: ignore[arg-type] - reads only self.p
+
+    def euler_rad(self) -> Vec3:
+        return quat_to_euler(self.quat)
+
+    def attitude(self) -> Quat:
+        return self.quat
+
+    def step(self, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], wind_mps: Vec3) -> None:
+        self._lag(dt_s)
+        c = rotor_cmd_radps
+        K.quad_step(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1], wind_mps[2],
+                    self._mode)
+        self.t_s += dt_s
+
+    def run(self, n: int, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], wind_mps: Vec3) -> None:
+        """n steps with the same commands and wind."""
+        self._lag(dt_s)
+        c = rotor_cmd_radps
+        K.quad_run(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1], wind_mps[2],
+                   self._mode, n)
+        for _ in range(n):
+            self.t_s += dt_s
+
+
+def make_quadrotor(core: str, params: QuadParams, integrator: str):
+    """The dynamics for `core`: "python" (the readable reference) or "numba" (compiled)."""
+    if core == "python":
+        return Quadrotor(params, integrator)
+    if core == "numba":
+        return CompiledQuadrotor(params, integrator)
+    raise ValueError(f"unknown core {core!r} (python | numba)")
