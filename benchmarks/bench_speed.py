@@ -1,0 +1,154 @@
+"""Speed of the flight core, side by side in one run (issue 11): real-time factors and simulated seconds per
+CPU-second of the headless Table IV flight for pid and pid-mpc, with the dynamics core python vs numba and
+the MPC QP OSQP-only vs the exact fast path; whole-process start-up (warm numba cache) and peak memory; cost
+against the MPC horizon N and against flight length (least-squares slopes); campaign throughput at 1 and 2
+workers. Prints markdown; docs/scaling.md quotes a run.
+
+    python benchmarks/bench_speed.py [--quick]
+
+Speed figures only mean something as ratios within one run (the machine may be shared: the load average is
+printed with the figures). RotorPy is compared only if it is installed (`pip install rotorpy`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.mission.qgc import load_mission
+from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "missions" / "paper_table1.plan"
+
+
+def flight(controller: str, core: str, exact: int = 1, wind: str = "table4", plan: Path = PAPER,
+           params: dict | None = None, repeat: int = 2) -> dict:
+    """Best of `repeat` flights: real-time factor (sim / wall) and sim seconds per CPU-second."""
+    best: dict | None = None
+    for _ in range(repeat):
+        prm = {"MPC_QP_EXACT": exact, **(params or {})}
+        sim = Simulation(SimConfig(mission=load_mission(plan), wind=wind, controller=controller, core=core,
+                                   params=prm))
+        sim.sinks.append(SampleCollector())
+        c0 = time.process_time()
+        wall = fly_headless(sim)
+        cpu = time.process_time() - c0
+        st = getattr(sim.autopilot.controller, "solve_stats", lambda: None)()
+        row = {"sim_s": sim.t_s, "wall_s": wall, "rtf": sim.t_s / wall, "per_cpu_s": sim.t_s / max(cpu, 1e-9),
+               "solve_ms": st["solve_time_ms"]["median"] if st and st["solves"] else None,
+               "landed": sim.autopilot.landed}
+        if best is None or row["rtf"] > best["rtf"]:
+            best = row
+    return best
+
+
+def process(controller: str, core: str) -> dict:
+    """The whole `sitl fly` process: wall time, the flight's own wall time, start-up = the rest; peak RSS."""
+    with tempfile.TemporaryDirectory() as d:
+        met = Path(d) / "m.json"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "sitl.cli", "fly", str(PAPER), "--wind", "table4", "--controller",
+                        controller, "--core", core, "--metrics", str(met), "--quiet"], check=True, cwd=ROOT)
+        total = time.perf_counter() - t0
+        m = json.loads(met.read_text())
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return {"total_s": total, "flight_s": m["wall_time_s"], "startup_s": total - m["wall_time_s"],
+            "process_rtf": m["sim_time_s"] / total, "peak_rss_mb": max(rss, before) / 1024.0}
+
+
+def campaign(workers: int, runs: int) -> float:
+    """Simulated seconds per wall second of `sitl campaign` (pid, table3)."""
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "sitl.cli", "campaign", str(PAPER), "--wind", "table3", "--controller",
+                        "pid", "--runs", str(runs), "--workers", str(workers), "--out", d], check=True, cwd=ROOT,
+                       capture_output=True)
+        wall = time.perf_counter() - t0
+        data = json.loads((Path(d) / "campaign.json").read_text())
+    return sum(r["sim_time_s"] for r in data["runs"]) / wall
+
+
+def slope(x, y) -> float:
+    return float(np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)[0])
+
+
+def main() -> int:
+    quick = "--quick" in sys.argv
+    rep = 1 if quick else 2
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"load average at start {os.getloadavg()[0]:.1f}; python {platform.python_version()}")
+    flight("pid", "numba", repeat=1)  # compile / load the numba cache outside the timings
+    print("\n| flight (paper plan, Table IV wind, 1 ms Euler) | real-time factor | sim s per CPU-s | QP median ms |")
+    print("|---|---|---|---|")
+    rows = {}
+    for ctrl in ("pid", "pid-mpc"):
+        for core in ("python", "numba"):
+            for exact in ((0, 1) if ctrl == "pid-mpc" else (1,)):
+                r = flight(ctrl, core, exact, repeat=rep)
+                rows[(ctrl, core, exact)] = r
+                qp = "" if ctrl == "pid" else (" QP exact+OSQP" if exact else " QP OSQP only")
+                ms = f"{r['solve_ms']:.3f}" if r["solve_ms"] is not None else "-"
+                print(f"| {ctrl} core {core}{qp} | {r['rtf']:.1f}x | {r['per_cpu_s']:.1f} | {ms} |")
+    base = rows[("pid-mpc", "python", 0)]["rtf"]
+    best = rows[("pid-mpc", "numba", 1)]["rtf"]
+    print(f"\npid-mpc: fast QP + numba core / OSQP-only + python core = {best / base:.2f}x")
+    try:
+        import rotorpy  # noqa: F401
+        print("RotorPy is installed, but no side-by-side flight is implemented in this benchmark yet")
+    except ImportError:
+        print("RotorPy: not installed here (optional: pip install rotorpy); no side-by-side figure")
+
+    print("\n| whole `sitl fly` process (warm numba cache) | total s | start-up s | process real-time factor "
+          "| peak RSS MB (max so far) |")
+    print("|---|---|---|---|---|")
+    for ctrl in ("pid", "pid-mpc"):
+        for core in ("python", "numba"):
+            p = process(ctrl, core)
+            print(f"| {ctrl} {core} | {p['total_s']:.2f} | {p['startup_s']:.2f} | {p['process_rtf']:.1f}x | "
+                  f"{p['peak_rss_mb']:.0f} |")
+
+    print("\n| MPC horizon N | QP median ms | real-time factor |")
+    print("|---|---|---|")
+    hs, ms, rt = [], [], []
+    for n in (10, 20, 40):
+        r = flight("pid-mpc", "python", 1, params={"MPC_HORIZON": n}, repeat=1)
+        hs.append(n)
+        ms.append(r["solve_ms"])
+        rt.append(1.0 / r["rtf"])
+        print(f"| {n} | {r['solve_ms']:.3f} | {r['rtf']:.1f}x |")
+    print(f"slope: {slope(hs, ms) * 1e3:.2f} us of QP per horizon step; {slope(hs, rt) * 1e3:.3f} ms of wall "
+          f"per sim-second per horizon step")
+
+    print("\n| flight | sim s | wall s |")
+    print("|---|---|---|")
+    sims, walls = [], []
+    plans = (PAPER, ROOT / "missions" / "ecuador_salinas_open.plan", ROOT / "missions" / "ecuador_manta_closed.plan")
+    for plan in plans:
+        r = flight("pid", "python", plan=plan, wind="none", repeat=1)
+        sims.append(r["sim_s"])
+        walls.append(r["wall_s"])
+        print(f"| {plan.name} pid | {r['sim_s']:.1f} | {r['wall_s']:.2f} |")
+    print(f"slope: {slope(sims, walls) * 1e3:.2f} ms of wall per sim-second (pid, no wind, python core)")
+
+    if not quick:
+        print("\n| campaign (pid, table3, paper plan, 4 flights) | sim s per wall s |")
+        print("|---|---|")
+        for w in (1, 2):
+            print(f"| {w} worker(s) | {campaign(w, 4):.1f} |")
+    print(f"\nload average at end {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
