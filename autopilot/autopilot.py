@@ -14,15 +14,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from autopilot.commander import Commander
 from autopilot.control.base import Airframe, Controller
 from autopilot.control.pid import PidCascade
 from autopilot.guidance.segments import Hold, Segment, plan_chain
 from autopilot.mission.geo import LocalFrame
 from autopilot.mission.model import (
     AMSL_FRAMES,
-    NAV_FENCE_CIRCLE_INCLUSION,
-    NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
-    NAV_FENCE_POLYGON_VERTEX_INCLUSION,
     NAV_LAND,
     NAV_TAKEOFF,
     POSITION_COMMANDS,
@@ -31,27 +29,11 @@ from autopilot.mission.model import (
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
 
-MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD")
-FENCE_CHECK_S = 0.1
-GF_ACTIONS = {2: "HOLD", 3: "RTL", 5: "LAND"}  # 1 warning only, 4 terminate
+MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", "DESCEND")
 IDLE_RADPS = 120.0  # armed on the ground: rotors turn at idle
 LAND_CONFIRM_S = 0.3
-AUTO_MODES = ("TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "READY")  # PX4 flag_control_auto_enabled
-NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL")  # PX4: modes that prevent arming, and take-off
-
-
-def _inside(zone, pos: Vec3) -> bool:
-    _, kind, geo = zone
-    x, y = pos[0], pos[1]
-    if kind == "circle":
-        return math.hypot(x - geo[0], y - geo[1]) <= geo[2]
-    inside = False
-    n = len(geo)
-    for i in range(n):  # even-odd rule
-        (x1, y1), (x2, y2) = geo[i], geo[(i + 1) % n]
-        if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
-            inside = not inside
-    return inside
+AUTO_MODES = ("TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "READY", "DESCEND")  # PX4 flag_control_auto_enabled
+NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL", "DESCEND")  # PX4: modes that prevent arming, and take-off
 
 
 def make_controller(name: str, params, airframe: Airframe | None = None) -> Controller:
@@ -105,9 +87,7 @@ class Autopilot:
         self._offboard_vel_only = False
         self._offboard_t0 = 0.0
         self._offboard_base: Vec3 = (0.0, 0.0, 0.0)
-        self._fence_next_t = 0.0
-        self._fence_cache: tuple[int, list] | None = None
-        self.fence_breached = False
+        self.commander = Commander(self)
 
     # ------------------------------------------------------------------ events
     def emit(self, level: str, text: str) -> None:
@@ -201,7 +181,7 @@ class Autopilot:
             return False, why
         if not self.landed and not force:
             return False, "not on the ground"
-        if self.mode in ("LAND", "RTL") and not force:
+        if self.mode in ("LAND", "RTL", "DESCEND") and not force:
             return False, f"mode {self.mode} does not allow arming"  # PX4 mode_req_prevent_arming
         self.armed = True
         self.controller.reset()
@@ -254,8 +234,9 @@ class Autopilot:
             self._start_nav(self.t_s, seq)
         return True
 
-    def set_mode(self, mode: str) -> tuple[bool, str]:
-        """Switch flight mode as PX4 does; returns (accepted, reason)."""
+    def set_mode(self, mode: str, user: bool = True) -> tuple[bool, str]:
+        """Switch flight mode as PX4 does; returns (accepted, reason). `user` False: a failsafe's switch (not
+        restored after a disarm)."""
         if mode not in MODES:
             return False, f"unknown mode {mode}"
         t = self.t_s
@@ -273,7 +254,7 @@ class Autopilot:
         if mode == "RTL":
             return self.return_to_launch()
         if mode in ("HOLD", "POSCTL"):
-            self._set_mode(mode)
+            self._set_mode(mode, user)
             if self.armed and not self.landed:
                 self._hold_here(t)
             return True, ""
@@ -281,6 +262,7 @@ class Autopilot:
             if self.offboard_sp is None:
                 return False, "no offboard setpoint yet"
             self._set_mode("OFFBOARD")
+            self.commander.offboard_seen()
             return True, ""
         self._set_mode(mode)
         return True, ""
@@ -391,6 +373,7 @@ class Autopilot:
         else:
             self._offboard_vel_only = False
         self.offboard_sp = RefSample(pos, vel, (0.0, 0.0, 0.0), yaw, yaw_rate_radps, "offboard")
+        self.commander.offboard_seen()
 
     def _offboard_ref(self, t: float) -> RefSample:
         sp = self.offboard_sp
@@ -401,72 +384,40 @@ class Autopilot:
         pos = (b[0] + v[0] * dt, b[1] + v[1] * dt, max(b[2] + v[2] * dt, -1.0))
         return RefSample(pos, v, (0.0, 0.0, 0.0), sp.yaw_rad + sp.yaw_rate_radps * dt, sp.yaw_rate_radps, "offboard")
 
-    # ------------------------------------------------------------------ geofence
-    def _fence_zones(self) -> list:
-        """The active fence zones in local ENU: (inclusion, "polygon", [(e, n), ...]) or (inclusion, "circle",
-        (e, n, radius)). Rebuilt when the fence list changes. As PX4's Geofence::_updateFence, a zone that
-        does not contain home (e.g. the zero-radius circle at 0, 0 that MAVSDK's geofence example sends)
-        is left out of the active fence, with a critical message; the upload itself is accepted."""
-        fence = self.mission.fence
-        key = id(fence), len(fence)
-        if self._fence_cache is not None and self._fence_cache[0] == key:
-            return self._fence_cache[1]
-        zones = []
-        k = 0
-        while k < len(fence):
-            it = fence[k]
-            if it.command in (NAV_FENCE_POLYGON_VERTEX_INCLUSION, NAV_FENCE_POLYGON_VERTEX_EXCLUSION):
-                n = max(int(it.param1) if not math.isnan(it.param1) else 0, 1)
-                verts = [self.frame.horizontal_enu(v.x, v.y) for v in fence[k:k + n]]
-                zone = (it.command == NAV_FENCE_POLYGON_VERTEX_INCLUSION, "polygon", verts)
-                k += n
-                if len(verts) < 3:
-                    continue
-            else:
-                e, n_ = self.frame.horizontal_enu(it.x, it.y)
-                zone = (it.command == NAV_FENCE_CIRCLE_INCLUSION, "circle", (e, n_, it.param1))
-                k += 1
-            if _inside(zone, (0.0, 0.0, 0.0)) != zone[0]:
-                self.emit("critical", "Geofence invalid, doesn't contain Home position")
-                continue
-            zones.append(zone)
-        self._fence_cache = (key, zones)
-        return zones
-
+    # ------------------------------------------------------------------ geofence (autopilot/geofence.py)
     def refresh_fence(self) -> None:
         """Build the active fence now (after an upload), so that a zone without home is reported at once."""
-        self._fence_zones()
+        self.commander.geofence.zones(self.mission.fence)
 
     def fence_violation(self, pos: Vec3) -> str:
         """Why pos breaks the geofence (uploaded zones, GF_MAX_HOR_DIST, GF_MAX_VER_DIST), or ""."""
-        p = self.params
-        if p["GF_MAX_HOR_DIST"] > 0 and math.hypot(pos[0], pos[1]) > p["GF_MAX_HOR_DIST"]:
-            return f"more than {p['GF_MAX_HOR_DIST']:g} m from home"
-        if p["GF_MAX_VER_DIST"] > 0 and pos[2] > p["GF_MAX_VER_DIST"]:
-            return f"above {p['GF_MAX_VER_DIST']:g} m"
-        for z in self._fence_zones():  # PX4: every zone must pass (inside each inclusion, outside each exclusion)
-            if _inside(z, pos) != z[0]:
-                return "outside the inclusion fence" if z[0] else "inside an exclusion zone"
-        return ""
+        return self.commander.geofence.violation(self.mission.fence, pos)
 
-    def check_geofence(self, pos: Vec3) -> None:
-        """PX4's geofence: on a breach in flight, act per GF_ACTION (once per breach)."""
-        action = int(self.params["GF_ACTION"])
-        if not self.armed or self.landed or action == 0:
-            self.fence_breached = False
-            return
-        why = self.fence_violation(pos)
-        if not why:
-            self.fence_breached = False
-            return
-        if self.fence_breached:
-            return
-        self.fence_breached = True
-        self.emit("critical", f"geofence breached: {why}")
-        if action == 4:
-            self.disarm(force=True, reason="geofence: flight termination")
-        elif action in GF_ACTIONS and (action == 2 or self.mode != GF_ACTIONS[action]):
-            self.set_mode(GF_ACTIONS[action])  # Hold brakes where it is, also when a goto (Hold) was flying
+    # ------------------------------------------------------------------ what the MAVLink side reports
+    def gcs_heartbeat(self) -> None:
+        """A ground-station heartbeat arrived (the data-link-loss failsafe watches these, on sim time)."""
+        self.commander.gcs_heartbeat()
+
+    def set_link_time_scale(self, scale: float) -> None:
+        """PX4 SITL scales its link-loss timeouts by the speed factor: pass the vehicle's --speed."""
+        self.commander.link_time_scale = max(float(scale), 1e-6)
+
+    def update_battery(self, t_s: float, voltage_v: float, current_a: float) -> None:
+        """A power-module reading (the battery estimate and its failsafe are the commander's)."""
+        self.commander.battery.update(t_s, voltage_v, current_a)
+
+    @property
+    def battery(self):
+        return self.commander.battery
+
+    @property
+    def in_failsafe(self) -> bool:
+        return self.commander.in_failsafe
+
+    def descend(self) -> None:
+        """PX4's Descend: no position estimate, so level attitude and a slow descent on the baro height."""
+        self.queue = []
+        self._set_mode("DESCEND", user=False)
 
     # ------------------------------------------------------------------ internals
     def _hold_here(self, t: float) -> None:
@@ -538,9 +489,7 @@ class Autopilot:
         self.t_s = t
         self.last_reading = s
         self._land_detect(t, s)
-        if t >= self._fence_next_t:
-            self._fence_next_t = t + FENCE_CHECK_S
-            self.check_geofence(s.pos_m)
+        self.commander.step(t, s)
         ref = self._reference(t, s)
         if not self.armed:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), s.euler_rad)
@@ -548,20 +497,18 @@ class Autopilot:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
             self.controller.reset()
             self.idle_on_ground = True
-            self._auto_disarm(t)
         else:
             self.idle_on_ground = False
             out = self.controller.update(s, ref, dt_s, s.on_ground)
         self.last_ref, self.last_out = ref, out
         return out, ref
 
-    def _auto_disarm(self, t: float) -> None:
-        delay = self.params["COM_DISARM_LAND"]
-        if delay < 0 or self._landed_since is None:
-            return
-        if t - self._landed_since >= delay:
-            flew = self.mode in ("LAND", "RTL", "MISSION")
-            self.disarm(reason="auto-disarm after landing" if flew else "auto-disarm")
+    def _descend_ref(self, s: SensorReading) -> RefSample:
+        """Follow the estimate horizontally (no position correction: the attitude stays level, the drift is
+        the wind's) and sink at MPC_LAND_SPEED from the baro height."""
+        v = self.params["MPC_LAND_SPEED"]
+        vel = (s.vel_mps[0], s.vel_mps[1], -v) if s.vel_valid else (0.0, 0.0, -v)
+        return RefSample(s.pos_m, vel, (0.0, 0.0, 0.0), s.euler_rad[2], 0.0, "landing")
 
     def _reference(self, t: float, s: SensorReading) -> RefSample:
         if not self.armed:
@@ -585,6 +532,8 @@ class Autopilot:
             return ref
         if self.mode == "OFFBOARD" and self.offboard_sp is not None:
             return self._offboard_ref(t)
+        if self.mode == "DESCEND":
+            return self._descend_ref(s)
         if not self.queue:
             if self.landed:
                 return RefSample(s.pos_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.euler_rad[2], 0.0, "ground")

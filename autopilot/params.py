@@ -2,7 +2,8 @@
 
 MAVLink's parameter service, the command line (`--param NAME=VALUE`, `--params FILE`) and the run's
 metadata all read this table. PX4 names are used where the meaning matches; the project's own parameters
-use the prefixes SIM_ (the simulated world, Table II and paper-model.md defaults), CTRL_ (controller choice
+use the prefixes SIM_ (the simulated world, Table II and paper-model.md defaults), AP_ (the airframe model the
+flight software believes, equal to SIM_ by default), CTRL_ (controller choice
 and PID gains), MPC_ (the upper MPC level), WIND_ and BAT_.
 """
 
@@ -65,9 +66,24 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_YAWRAUTO_MAX", R, 45.0, 5.0, 360.0, "deg/s", "Maximum yaw rate in auto modes"),
     _p("MPC_TILTMAX_AIR", R, 35.0, 5.0, 80.0, "deg", "Maximum tilt in flight"),
     _p("NAV_ACC_RAD", R, 2.0, 0.05, 200.0, "m", "Default acceptance radius of a waypoint"),
-    _p("NAV_DLL_ACT", I, 0, 0, 6, "", "Data-link loss action (0 disabled, 1 hold, 2 return, 3 land)"),
+    _p("NAV_DLL_ACT", I, 0, 0, 6, "",
+       "Data-link loss action (0 disabled, 1 hold, 2 return, 3 land, 5 terminate, 6 disarm)"),
     _p("NAV_RCL_ACT", I, 0, 0, 6, "", "RC loss action (no RC in SITL)"),
-    _p("COM_DL_LOSS_T", R, 10.0, 5.0, 300.0, "s", "Data-link loss timeout (wall time)"),
+    _p("COM_DL_LOSS_T", R, 10.0, 5.0, 300.0, "s",
+       "Data-link loss timeout (sim time x the speed factor, as PX4 SITL scales it: wall time)"),
+    _p("COM_OF_LOSS_T", R, 1.0, 0.0, 60.0, "s", "Offboard setpoint loss timeout (scaled like COM_DL_LOSS_T)"),
+    _p("COM_LOW_BAT_ACT", I, 0, 0, 3, "",
+       "Battery failsafe (0 warning, 1 return, 2 land, 3 return at critical and land at emergency)"),
+    _p("BAT_LOW_THR", R, 0.15, 0.12, 0.5, "", "Battery low level (fraction of capacity)"),
+    _p("BAT_CRIT_THR", R, 0.07, 0.05, 0.5, "", "Battery critical level"),
+    _p("BAT_EMERGEN_THR", R, 0.05, 0.03, 0.5, "", "Battery emergency level"),
+    _p("COM_POS_FS_DELAY", R, 1.0, 0.0, 100.0, "s", "Delay before the position-loss failsafe acts"),
+    _p("FD_FAIL_R", R, 60.0, 0.0, 180.0, "deg", "Failure detector: maximum roll (0: off)"),
+    _p("FD_FAIL_P", R, 60.0, 0.0, 180.0, "deg", "Failure detector: maximum pitch (0: off)"),
+    _p("FD_FAIL_R_TTRI", R, 0.3, 0.02, 5.0, "s", "Failure detector: time over FD_FAIL_R before it trips"),
+    _p("FD_FAIL_P_TTRI", R, 0.3, 0.02, 5.0, "s", "Failure detector: time over FD_FAIL_P before it trips"),
+    _p("CBRK_FLIGHTTERM", I, 121212, 0, 121212, "",
+       "Flight termination circuit breaker (121212: engaged, the failure detector only warns)"),
     _p("COM_DISARM_LAND", R, 2.0, -1.0, 20.0, "s", "Auto-disarm delay after landing (<0: never)"),
     _p("COM_DISARM_PRFLT", R, 10.0, -1.0, 60.0, "s", "Auto-disarm delay when armed but not taking off"),
     _p("COM_ARM_WO_GPS", I, 1, 0, 1, "", "Allow arming without GPS (1: allowed)"),
@@ -107,6 +123,10 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("SIM_MOT_TAU", R, 0.03, 0.0, 1.0, "s", "Motor first-order time constant"),
     _p("SIM_MOT_WMAX", R, 1100.0, 100.0, 5000.0, "rad/s", "Maximum rotor speed"),
     _p("SIM_MOT_WMIN", R, 0.0, 0.0, 1000.0, "rad/s", "Minimum rotor speed while armed"),
+    _p("SIM_MOT1_THR", R, 1.0, 0.0, 1.0, "", "Motor 1 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
+    _p("SIM_MOT2_THR", R, 1.0, 0.0, 1.0, "", "Motor 2 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
+    _p("SIM_MOT3_THR", R, 1.0, 0.0, 1.0, "", "Motor 3 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
+    _p("SIM_MOT4_THR", R, 1.0, 0.0, 1.0, "", "Motor 4 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
     _p("SIM_GRAVITY", R, 9.81, 0.0, 30.0, "m/s^2", "Gravitational acceleration g"),
     _p("SIM_GPS_NOISE", R, 0.0, 0.0, 10.0, "m", "GPS position noise (1 sigma; 0: ideal)"),
     _p("SIM_GPS_LAT_S", R, 0.0, 0.0, 1.0, "s", "GPS latency"),
@@ -114,6 +134,23 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("SIM_IMU_BIAS", R, 0.0, 0.0, 0.5, "rad/s", "Gyro bias magnitude"),
     _p("SIM_ATT_NOISE", R, 0.0, 0.0, 0.5, "rad", "Attitude estimate noise (1 sigma)"),
     _p("WIND_SCALE", R, 1.0, 0.0, 10.0, "", "Scale applied to every wind component"),
+    # --- the flight software's own airframe model (what the autopilot believes; the world's truth is SIM_*).
+    # Equal to the SIM_ defaults, independent of them: `--param SIM_MASS=1.95` makes the vehicle heavier than
+    # the autopilot thinks. Read by Airframe.from_params (controllers, disturbance observer, MPC model).
+    _p("AP_MASS", R, 1.5, 0.1, 20.0, "kg", "Vehicle mass the autopilot assumes"),
+    _p("AP_ARM_L", R, 0.225, 0.05, 2.0, "m", "Arm length the autopilot assumes (eq. 1)"),
+    _p("AP_KF", R, 8.048e-6, 1e-8, 1e-3, "N s^2", "Rotor lift coefficient k_f the autopilot assumes"),
+    _p("AP_KM", R, 2.423e-7, 1e-10, 1e-4, "N m s^2", "Rotor drag-torque coefficient k_m the autopilot assumes"),
+    _p("AP_IXX", R, 0.0035, 1e-5, 10.0, "kg m^2", "Inertia J_xx the autopilot assumes"),
+    _p("AP_IYY", R, 0.0035, 1e-5, 10.0, "kg m^2", "Inertia J_yy the autopilot assumes"),
+    _p("AP_IZZ", R, 0.005, 1e-5, 10.0, "kg m^2", "Inertia J_zz the autopilot assumes"),
+    _p("AP_MU_X", R, 0.10, 0.0, 10.0, "N s^2/m^2", "Drag coefficient mu_x the autopilot assumes (eq. 4)"),
+    _p("AP_MU_Y", R, 0.10, 0.0, 10.0, "N s^2/m^2", "Drag coefficient mu_y the autopilot assumes (eq. 4)"),
+    _p("AP_MU_Z", R, 0.20, 0.0, 10.0, "N s^2/m^2", "Drag coefficient mu_z the autopilot assumes (eq. 4)"),
+    _p("AP_MOT_TAU", R, 0.03, 0.0, 1.0, "s", "Motor time constant the autopilot assumes"),
+    _p("AP_MOT_WMAX", R, 1100.0, 100.0, 5000.0, "rad/s", "Maximum rotor speed the autopilot commands"),
+    _p("AP_MOT_WMIN", R, 0.0, 0.0, 1000.0, "rad/s", "Minimum rotor speed the autopilot commands while armed"),
+    _p("AP_GRAVITY", R, 9.81, 0.0, 30.0, "m/s^2", "Gravitational acceleration the autopilot assumes"),
     # --- the controller ---
     _p("CTRL_TYPE", I, 1, 0, 1, "", "Controller: 0 PID cascade, 1 adaptive PID-based MPC"),
     _p("CTRL_RATE_HZ", R, 500.0, 50.0, 1000.0, "Hz", "Controller rate (physics runs at 1/dt)"),

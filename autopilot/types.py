@@ -33,6 +33,12 @@ class SensorReading:
     satellites: int = 12
     eph_m: float = 0.5
     epv_m: float = 0.8
+    # the estimator's health (set by the estimator; True with ideal sensing): the commander reacts to them
+    pos_valid: bool = True  # horizontal position (PX4: local/global position valid)
+    vel_valid: bool = True  # horizontal velocity
+    hgt_valid: bool = True  # height (baro)
+    att_valid: bool = True  # attitude
+    estimator_ready: bool = True  # aligned and healthy enough to arm (pre-arm check)
 
 
 @dataclass(slots=True)

@@ -8,7 +8,6 @@ budget; the vehicle's default rates are in sitl/mavlink/telemetry.py.
 
 from __future__ import annotations
 
-from sitl.battery import Battery
 from sitl.mavlink.links import mavlink
 from sitl.mavlink.server import MavlinkServer
 
@@ -52,8 +51,7 @@ class HeadlessTelemetry:
 
     def __init__(self, sim, recorder) -> None:
         self.sim = sim
-        self.battery = Battery(sim.params)
-        sim.sinks.append(self.battery)
+        self.battery = sim.battery
         link = NullLink()
         self.server = MavlinkServer(sim, [link], self.battery, recorder, 1.0, clock=lambda: sim.t_s)
         sim.autopilot.set_alignment_time(0.0)  # headless flights start at t = 0, as the paper's do

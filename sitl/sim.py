@@ -22,6 +22,7 @@ from autopilot.control.base import Airframe
 from autopilot.mission.model import Mission
 from autopilot.params import ParamStore
 from autopilot.types import RefSample
+from sitl.battery import Battery
 from sitl.dynamics.quadrotor import QuadParams, Quadrotor
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample, SampleSink
 from sitl.sensors import SensorModel
@@ -65,6 +66,7 @@ class Simulation:
         self.quad = Quadrotor(QuadParams.from_params(self.params), cfg.integrator)
         self.wind = wind if wind is not None else load_wind_model(cfg.wind, cfg.seed)
         self.sensors = SensorModel(self.params, self.rng_sensors)
+        self.battery = Battery(self.params)  # the world's pack; the autopilot reads its power module
         controller = make_controller(cfg.controller, self.params, Airframe.from_params(self.params))
         self.autopilot = Autopilot(self.params, self.home, controller, cfg.mission)
         self.sinks: list[SampleSink] = []
@@ -116,6 +118,9 @@ class Simulation:
                 out, self.ref = ap.update(t, reading, dt * ctrl_div)
                 self.rotor_cmd = out.rotor_cmd_radps
             if k % sample_div == 0:
+                bat = self.battery
+                bat.update(t, quad.rotor_radps)
+                ap.update_battery(t, bat.voltage_v, bat.current_a)
                 self._sample(t)
             w = wind.velocity_mps(t, quad.pos_m, self.ref)
             if self.wind_scale != 1.0:

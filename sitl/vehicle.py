@@ -137,7 +137,6 @@ def build_simulation(args, params: dict):
 
 
 def run_vehicle_command(args) -> int:
-    from sitl.battery import Battery
     from sitl.mavlink.links import Link, LinkError, parse_url
     from sitl.mavlink.server import MavlinkServer
     from sitl.mavlink.signing import parse_key
@@ -158,8 +157,7 @@ def run_vehicle_command(args) -> int:
     exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
     sim = build_simulation(args, params)
-    battery = Battery(sim.params)
-    sim.sinks.append(battery)
+    battery = sim.battery
     links: list = []
     try:
         for i, spec in enumerate(specs):

@@ -140,7 +140,7 @@ def test_mavsdk_in_air_mission_progress_and_zero_radius_fence(vehicles):
 
             task = asyncio.ensure_future(watch())
             await d.action.arm()
-            await asyncio.sleep(1.5)
+            await asyncio.sleep(0.5)  # 5 s of sim time at --speed 10, inside COM_DISARM_PRFLT (sim time)
             assert in_air and not any(in_air)  # arming alone: still on the ground
             progress: list = []
 

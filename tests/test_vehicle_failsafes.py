@@ -1,6 +1,6 @@
 """PX4's failsafes in the vehicle: geofence breach (GF_ACTION), data-link loss (NAV_DLL_ACT after
-COM_DL_LOSS_T of wall time without a ground-station heartbeat), pre-flight auto-disarm (COM_DISARM_PRFLT),
-offboard setpoint loss, and battery warnings as the pack drains."""
+COM_DL_LOSS_T without a ground-station heartbeat: sim time x the speed factor, as PX4 SITL scales it),
+pre-flight auto-disarm (COM_DISARM_PRFLT), offboard setpoint loss, and battery warnings as the pack drains."""
 
 from __future__ import annotations
 
@@ -66,10 +66,15 @@ def test_data_link_loss_returns(vehicles):
         assert gcs.connect(15.0)
         gcs.pump(1.2)
         take_off(gcs)
+        t_hb = gcs.wait("GLOBAL_POSITION_INT", 2.0).time_boot_ms  # sim time; heartbeats stop now
         gcs.heartbeats = False
         t0 = time.monotonic()
-        lost = gcs.wait("STATUSTEXT", 8.0, lambda m: "data link lost" in m.text)
-        assert lost is not None and time.monotonic() - t0 >= 4.0  # wall time, not sim time
+        lost = gcs.wait("STATUSTEXT", 30.0, lambda m: "data link lost" in m.text)
+        assert lost is not None and time.monotonic() - t0 >= 4.0  # PX4 SITL: the timeout is wall time
+        t_lost = gcs.wait("GLOBAL_POSITION_INT", 2.0).time_boot_ms
+        # on the commander's sim-time clock: COM_DL_LOSS_T x speed (5 x 5 s) after the last heartbeat, which
+        # went out at most 1 s of wall time (5 s of sim time) before t_hb
+        assert 20_000 <= t_lost - t_hb <= 30_000, t_lost - t_hb
         assert gcs.wait("HEARTBEAT", 3.0, mode_is(RTL)) is not None
         gcs.heartbeats = True
         assert gcs.wait("STATUSTEXT", 3.0, lambda m: "regained" in m.text) is not None
@@ -85,9 +90,11 @@ def test_preflight_auto_disarm_and_offboard_loss(vehicles):
         assert gcs.wait("SYS_STATUS", 5.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
         assert gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         assert gcs.wait("HEARTBEAT", 1.0, lambda m: m.base_mode & 128) is not None
-        t0 = time.monotonic()
+        t_armed = gcs.wait("GLOBAL_POSITION_INT", 1.0).time_boot_ms  # sim time, at most 0.1 s after arming
         off = gcs.wait("HEARTBEAT", 4.0, lambda m: m.get_srcComponent() == 1 and not m.base_mode & 128)
-        assert off is not None and time.monotonic() - t0 >= 0.8
+        assert off is not None
+        # COM_DISARM_PRFLT runs on the commander's sim-time clock (PX4: lockstep time)
+        assert gcs.wait("GLOBAL_POSITION_INT", 1.0).time_boot_ms - t_armed >= 800
         # offboard: refused without a setpoint, accepted with one, falls back to Hold when they stop
         take_off(gcs)
         ack = gcs.command_long(M.MAV_CMD_DO_SET_MODE, 1, 6, 0)
@@ -103,7 +110,7 @@ def test_preflight_auto_disarm_and_offboard_loss(vehicles):
         pos = gcs.wait("LOCAL_POSITION_NED", 1.0)
         assert abs(pos.x - 3.0) < 0.5 and abs(pos.z + 5.0) < 0.5
         assert gcs.wait("HEARTBEAT", 1.0, mode_is(OFFBOARD)) is not None
-        assert gcs.wait("HEARTBEAT", 3.0, mode_is(HOLD)) is not None  # setpoints stopped
+        assert gcs.wait("HEARTBEAT", 10.0, mode_is(HOLD)) is not None  # setpoints stopped (COM_OF_LOSS_T x speed)
     finally:
         gcs.close()
 

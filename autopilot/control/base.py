@@ -32,9 +32,10 @@ class Airframe:
 
     @classmethod
     def from_params(cls, p) -> Airframe:
-        return cls(p["SIM_MASS"], p["SIM_ARM_L"], p["SIM_KF"], p["SIM_KM"], p["SIM_IXX"], p["SIM_IYY"],
-                   p["SIM_IZZ"], p["SIM_MOT_WMIN"], p["SIM_MOT_WMAX"], p["SIM_GRAVITY"], p["SIM_MOT_TAU"],
-                   (p["SIM_MU_X"], p["SIM_MU_Y"], p["SIM_MU_Z"]))
+        """The autopilot's own AP_* parameters: never the world's SIM_* truth."""
+        return cls(p["AP_MASS"], p["AP_ARM_L"], p["AP_KF"], p["AP_KM"], p["AP_IXX"], p["AP_IYY"],
+                   p["AP_IZZ"], p["AP_MOT_WMIN"], p["AP_MOT_WMAX"], p["AP_GRAVITY"], p["AP_MOT_TAU"],
+                   (p["AP_MU_X"], p["AP_MU_Y"], p["AP_MU_Z"]))
 
     @property
     def f_max_n(self) -> float:

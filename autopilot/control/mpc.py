@@ -72,12 +72,12 @@ class AdaptivePidMpc:
         self._dirty = True
 
     def _on_param(self, name: str, value) -> None:
-        if name.startswith("SIM_"):
+        if name.startswith("AP_"):
             self.af = Airframe.from_params(self.params)
             self.rotors.af = self.af
             self.dob.af = self.af
             self.pid.af = self.af
-        if name.startswith(("CTRL_", "MPC_", "SIM_")):
+        if name.startswith(("CTRL_", "MPC_", "AP_")):
             self._dirty = True
             self.dob.tau_s = float(self.params["MPC_DOB_TAU"])
 

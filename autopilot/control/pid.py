@@ -53,7 +53,7 @@ class PidCascade:
     def _on_param(self, name: str, value) -> None:
         if name.startswith(("CTRL_", "MPC_TILT")):
             self.gains = PidGains(self.params)
-        elif name.startswith("SIM_"):
+        elif name.startswith("AP_"):
             self.af = Airframe.from_params(self.params)
 
     def reset(self) -> None:

@@ -41,6 +41,7 @@ class QuadParams:
     w_min_radps: float = 0.0
     w_max_radps: float = 1100.0
     g_mps2: float = 9.81
+    thrust_k: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)  # per-motor thrust factor (a fault)
 
     @classmethod
     def from_params(cls, p) -> QuadParams:
@@ -50,6 +51,7 @@ class QuadParams:
             ixx=p["SIM_IXX"], iyy=p["SIM_IYY"], izz=p["SIM_IZZ"], jr=p["SIM_JR"],
             mu=(p["SIM_MU_X"], p["SIM_MU_Y"], p["SIM_MU_Z"]), motor_tau_s=p["SIM_MOT_TAU"],
             w_min_radps=p["SIM_MOT_WMIN"], w_max_radps=p["SIM_MOT_WMAX"], g_mps2=p["SIM_GRAVITY"],
+            thrust_k=(p["SIM_MOT1_THR"], p["SIM_MOT2_THR"], p["SIM_MOT3_THR"], p["SIM_MOT4_THR"]),
         )
 
     def hover_radps(self) -> float:
@@ -111,6 +113,9 @@ class Quadrotor:
         """Motion modes U = [U1, U2, U3, U4] from rotor speeds (eq. 1)."""
         p = self.p
         w1s, w2s, w3s, w4s = w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]
+        k = p.thrust_k
+        if k != (1.0, 1.0, 1.0, 1.0):  # a weak motor: its rotor gives k times the lift and drag torque
+            w1s, w2s, w3s, w4s = w1s * k[0], w2s * k[1], w3s * k[2], w4s * k[3]
         kf, km, L = p.kf, p.km, p.arm_m
         return (
             kf * (w1s + w2s + w3s + w4s),

@@ -38,7 +38,9 @@ POSCTL_FLAGS = (mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FL
 
 
 def custom_mode(mode: str) -> int:
-    main, sub = MODE_TO_PX4[mode]
+    """PX4's custom_mode of a mode; Descend (landing without a position estimate) shows as AUTO.LAND, as
+    PX4 reports NAVIGATION_STATE_DESCEND."""
+    main, sub = MODE_TO_PX4["LAND" if mode == "DESCEND" else mode]
     return (main << 16) | (sub << 24)
 
 
@@ -49,10 +51,10 @@ def decode_custom_mode(value: int) -> tuple[int, int]:
 
 
 def mode_from_main_sub(main: int, sub: int) -> str | None:
-    """PX4 (main, sub) -> Autopilot mode, or None when the vehicle has no such mode. AUTO with sub 0 is Hold
-    (PX4 treats a bare AUTO request as Loiter)."""
+    """PX4 (main, sub) -> Autopilot mode, or None when the vehicle has no such mode. AUTO with sub 0 is Mission
+    (Commander::handle_command: a bare AUTO request selects AUTO_MISSION)."""
     if main == MAIN_AUTO and sub == 0:
-        return "HOLD"
+        return "MISSION"
     if main in (MAIN_POSCTL, MAIN_OFFBOARD):
         sub = 0
     return PX4_TO_MODE.get((main, sub))

@@ -1,10 +1,10 @@
-"""The vehicle's MAVLink side: links, message dispatch to the microservices, and the wall-clock failsafes.
+"""The vehicle's MAVLink side: links and message dispatch to the microservices. It only translates.
 
 sysid 1, compid 1, PX4 autopilot, quadrotor. Messages addressed to another system or component are left
 alone. Per message, handling is wrapped: no input, however malformed, escapes the receive loop; failures are
 counted (SYS_STATUS errors_comm) and the first few are logged to stderr.
-Failsafes on wall time: data-link loss (no ground-station heartbeat for COM_DL_LOSS_T s; NAV_DLL_ACT says what
-to do), offboard setpoint loss (1 s), and the pre-flight auto-disarm (COM_DISARM_PRFLT s armed on the ground).
+The failsafes are the commander's (autopilot/commander.py, on sim time): this side reports the ground-station
+heartbeats it sees (`ap.gcs_heartbeat()`) and the speed factor that PX4 SITL scales the link timeouts by.
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ SERVICES: list[Callable] = []  # further services: constructors taking the serve
 
 M = mavlink
 ESTIMATOR_ALIGN_S = 1.0  # sim time before the estimator (and GPS) report a good 3D solution
-OFFBOARD_LOSS_S = 1.0  # PX4 COM_OF_LOSS_T
 SEVERITY = {"emergency": 0, "alert": 1, "critical": 2, "error": 3, "warning": 4, "warn": 4, "notice": 5,
             "info": 6, "debug": 7}
 STATUSTEXT_CHUNK = 50
@@ -50,16 +49,16 @@ class MavlinkServer:
         self.sim = sim
         self.ap = sim.autopilot
         self.params = sim.params
-        self.battery = battery
+        self.battery = self.ap.battery  # what the flight software estimates (the world's pack is `battery`)
         self.links = links
         self.recorder = recorder
         self.speed = float(speed)
         self.wall = clock
         self.ap.set_alignment_time(ESTIMATOR_ALIGN_S)
+        self.ap.set_link_time_scale(self.speed)
         self.handlers: dict[str, list[Callable]] = {}  # message type -> the services' handlers (link, msg)
         self.requests: dict[int, Callable] = {}  # REQUEST_MESSAGE id -> fn(cmd) -> [messages] | None
         self.tickers: list[Callable[[float], None]] = []  # the services' periodic work, fn(wall now)
-        self._offboard_wall: float | None = None
         self.register("HEARTBEAT", self._heartbeat_in)
         self.register("SET_MODE", self._set_mode_msg)
         self.register("TIMESYNC", self._timesync)
@@ -80,13 +79,8 @@ class MavlinkServer:
             extra(self)
         self.handler_errors = 0
         self.load_fraction = 0.0
-        self.failsafe = False
         self._last_mode = self.ap.mode
         self._last_armed = self.ap.armed
-        self._gcs_seen_wall: float | None = None
-        self._dl_lost = False
-        self._idle_since_wall: float | None = None
-        self._battery_warned = 1
         self._statustext_id = 0
         self._events: list[tuple[str, str]] = []
         self.gcs: dict[int, tuple[int, int]] = {}  # link index -> (sysid, compid) of the ground station
@@ -106,8 +100,7 @@ class MavlinkServer:
         self.tickers.append(fn)
 
     def offboard_seen(self) -> None:
-        """An offboard setpoint just arrived (restarts the offboard-loss timer)."""
-        self._offboard_wall = self.wall()
+        """Kept for the services: the autopilot restarts its offboard-loss timer on every setpoint itself."""
 
     # ------------------------------------------------------------------ addressing
     @staticmethod
@@ -147,7 +140,7 @@ class MavlinkServer:
             self.send_all(M.MAVLink_statustext_message(sev, c, self._statustext_id, k))
 
     def heartbeat_msg(self):
-        return heartbeat(self.ap.mode, self.ap.armed, self.failsafe)
+        return heartbeat(self.ap.mode, self.ap.armed, self.ap.in_failsafe)
 
     # ------------------------------------------------------------------ state for the services
     def time_boot_ms(self) -> int:
@@ -161,8 +154,8 @@ class MavlinkServer:
         return getattr(M, "MAV_LANDED_STATE_" + self.ap.landed_state())
 
     def throttle_percent(self) -> int:
-        u = self.sim.quad.last_u[0] if self.ap.armed else 0.0
-        thrust_max = 4.0 * self.params["SIM_KF"] * self.params["SIM_MOT_WMAX"] ** 2
+        u = self.ap.last_out.u[0] if self.ap.armed and self.ap.last_out is not None else 0.0
+        thrust_max = 4.0 * self.params["AP_KF"] * self.params["AP_MOT_WMAX"] ** 2
         return int(max(0.0, min(100.0, 100.0 * u / thrust_max)))
 
     def bad_input_count(self) -> int:
@@ -202,10 +195,7 @@ class MavlinkServer:
     def _heartbeat_in(self, link, msg) -> None:
         if msg.type == M.MAV_TYPE_GCS:
             self.gcs[link.index] = (msg.get_srcSystem(), msg.get_srcComponent())
-            self._gcs_seen_wall = self.wall()
-            if self._dl_lost:
-                self._dl_lost = False
-                self.statustext("info", "data link regained")
+            self.ap.gcs_heartbeat()
 
     def _set_mode_msg(self, link, msg) -> None:
         if msg.target_system not in (0, MAV_SYS_ID):
@@ -268,7 +258,6 @@ class MavlinkServer:
         for level, text in self._events:
             self.statustext(level, text)
         self._events.clear()
-        self._failsafes(now)
         if ap.mode != self._last_mode or ap.armed != self._last_armed:
             self._last_mode, self._last_armed = ap.mode, ap.armed
             self.send_all(self.heartbeat_msg())
@@ -285,41 +274,6 @@ class MavlinkServer:
             status = link.injector.radio_status_due(now) if link.injector is not None else None
             if status is not None:
                 self.send(link, M.MAVLink_radio_status_message(*status))
-
-    def _failsafes(self, now: float) -> None:
-        ap, p = self.ap, self.params
-        # pre-flight auto-disarm: armed on the ground without taking off
-        if ap.armed and ap.idle_on_ground and ap.mode not in ("TAKEOFF",) and ap.landed_since_s is None:
-            if self._idle_since_wall is None:
-                self._idle_since_wall = now
-            limit = p["COM_DISARM_PRFLT"]
-            if limit > 0 and now - self._idle_since_wall >= limit:
-                ap.disarm(reason="auto-disarm: no take-off")
-                self._idle_since_wall = None
-        else:
-            self._idle_since_wall = None
-        # offboard setpoints stopped
-        if ap.mode == "OFFBOARD" and self._offboard_wall is not None and now - self._offboard_wall > OFFBOARD_LOSS_S:
-            self.statustext("warning", "offboard setpoints lost: holding")
-            ap.set_mode("HOLD")
-        # data link
-        action = int(p["NAV_DLL_ACT"])
-        if self._gcs_seen_wall is not None and not self._dl_lost and now - self._gcs_seen_wall > p["COM_DL_LOSS_T"]:
-            self._dl_lost = True
-            self.statustext("critical", "data link lost")
-            if action and ap.armed and not ap.landed:
-                mode = {1: "HOLD", 2: "RTL", 3: "LAND", 5: "RTL", 6: "LAND"}.get(action)
-                if mode:
-                    self.statustext("warning", f"data link lost: switching to {mode}")
-                    ap.set_mode(mode)
-        # battery
-        cs = self.battery.charge_state
-        if cs > self._battery_warned:
-            self._battery_warned = cs
-            word = {2: "low", 3: "critical", 4: "emergency"}[cs]
-            self.statustext("critical" if cs >= 3 else "warning",
-                            f"battery {word}: {self.battery.remaining * 100:.0f}% remaining")
-        self.failsafe = self._dl_lost and bool(action) or cs >= 3
 
     def close(self) -> None:
         for link in self.links:
