@@ -26,14 +26,16 @@ from autopilot.mission.model import (
     POSITION_COMMANDS,
     Mission,
 )
+from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
 
-MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", "DESCEND")
+MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", "DESCEND", *EXTRA_MODES)
 IDLE_RADPS = 120.0  # armed on the ground: rotors turn at idle
 LAND_CONFIRM_S = 0.3
 AUTO_MODES = ("TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "READY", "DESCEND")  # PX4 flag_control_auto_enabled
-NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL", "DESCEND")  # PX4: modes that prevent arming, and take-off
+# PX4: modes that prevent arming, and take-off: never restored after a disarm
+NOT_RESTORED_AFTER_DISARM = ("TAKEOFF", "LAND", "RTL", "ORBIT", "FOLLOW", "DESCEND")
 
 
 def make_controller(name: str, params, airframe: Airframe | None = None) -> Controller:
@@ -49,7 +51,7 @@ def make_controller(name: str, params, airframe: Airframe | None = None) -> Cont
     raise ValueError(f"unknown controller {name!r} (pid | pid-mpc)")
 
 
-class Autopilot:
+class Autopilot(ModeHooks):
     """Commander + navigator + controller, stepped by the flight loop at the control rate."""
 
     def __init__(self, params, home: tuple[float, float, float], controller: Controller,
@@ -88,6 +90,7 @@ class Autopilot:
         self._offboard_t0 = 0.0
         self._offboard_base: Vec3 = (0.0, 0.0, 0.0)
         self.commander = Commander(self)
+        self._init_modes()  # Orbit, Follow Me, sticks, attitude setpoints (autopilot/modes/)
 
     # ------------------------------------------------------------------ events
     def emit(self, level: str, text: str) -> None:
@@ -106,6 +109,7 @@ class Autopilot:
         if user and mode not in NOT_RESTORED_AFTER_DISARM:
             self.mode_after_disarm = mode
         if mode != self.mode:
+            self._mode_left(mode)
             self.mode = mode
             self.emit("info", f"mode: {mode}")
             for cb in self.listeners_mode:
@@ -258,8 +262,17 @@ class Autopilot:
             if self.armed and not self.landed:
                 self._hold_here(t)
             return True, ""
+        if mode == "ORBIT":
+            return self._mode_allowed(mode)  # starts an orbit here
+        if mode in EXTRA_MODES:
+            ok, why = self._mode_allowed(mode)
+            if not ok:
+                return False, why
+            self.queue = []
+            self._set_mode(mode)
+            return True, ""
         if mode == "OFFBOARD":
-            if self.offboard_sp is None:
+            if self.offboard_sp is None and self.offboard_att is None:
                 return False, "no offboard setpoint yet"
             self._set_mode("OFFBOARD")
             self.commander.offboard_seen()
@@ -336,7 +349,7 @@ class Autopilot:
             self.queue = []  # PX4 accepts Return on the ground (nothing to fly)
             self._set_mode("RTL")
             return True, ""
-        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1)
+        segs, td = plan_return(self.t_s, self.pos, self.yaw, self.params, 1, self.return_point)
         self.queue = [*segs, td]
         self._set_mode("RTL")
         return True, ""
@@ -363,6 +376,7 @@ class Autopilot:
         """An external setpoint (SET_POSITION_TARGET_*). pos None: velocity only (the reference position
         moves with the commanded velocity from where the vehicle is)."""
         yaw = self.yaw if yaw_rad is None else yaw_rad
+        self.offboard_kind = "position"
         if pos is None:
             moving = self.offboard_sp is not None and self._offboard_vel_only
             base = self._offboard_ref(self.t_s).pos_m if moving else self.pos
@@ -490,9 +504,16 @@ class Autopilot:
         self.last_reading = s
         self._land_detect(t, s)
         self.commander.step(t, s)
-        ref = self._reference(t, s)
+        self._check_rc_loss(t)
+        ref = self._point_at_roi(self._reference(t, s), s)
+        att_sp = self._mode_attitude(t, s) if self.armed else None
         if not self.armed:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), s.euler_rad)
+        elif att_sp is not None:  # attitude-level modes (sticks, offboard attitude)
+            out = self._attitude_output(s, att_sp, dt_s)
+            self.idle_on_ground = out is None
+            if out is None:
+                out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
         elif self.landed and ref.pos_m[2] <= s.pos_m[2] + 0.02 and ref.vel_mps[2] <= 0.0:
             out = ControlOutput((0.0, 0.0, 0.0, 0.0), (IDLE_RADPS,) * 4, s.euler_rad)
             self.controller.reset()
@@ -530,6 +551,9 @@ class Autopilot:
                 # PX4 stays in Mission mode and loiters at the end (the navigator's final Hold)
                 self.emit("info", "mission finished" if self.nav.landed else "mission finished, loitering")
             return ref
+        mode_ref = self._mode_reference(t, s)  # Orbit, Follow Me, sticks, attitude setpoints
+        if mode_ref is not None:
+            return mode_ref
         if self.mode == "OFFBOARD" and self.offboard_sp is not None:
             return self._offboard_ref(t)
         if self.mode == "DESCEND":
