@@ -172,6 +172,12 @@ class Autopilot(ModeHooks):
             return False, "no sensor data yet"
         if self.t_s < self.ready_after_s:
             return False, "estimator not aligned yet"
+        if not r.estimator_ready:
+            return False, "estimator not ready"  # PX4's pre-arm refusal, reason in STATUSTEXT
+        if not (r.att_valid and r.hgt_valid):
+            return False, "no attitude or height estimate"
+        if self.battery.charge_state >= 3:
+            return False, "battery critical"
         if r.gps_fix < 3 and not self.params["COM_ARM_WO_GPS"]:
             return False, "no 3D GPS fix"
         return True, ""
@@ -411,6 +417,10 @@ class Autopilot(ModeHooks):
     def gcs_heartbeat(self) -> None:
         """A ground-station heartbeat arrived (the data-link-loss failsafe watches these, on sim time)."""
         self.commander.gcs_heartbeat()
+
+    def offboard_setpoint_seen(self) -> None:
+        """An offboard setpoint of any kind arrived (restarts the commander's offboard-loss timer)."""
+        self.commander.offboard_seen()
 
     def set_link_time_scale(self, scale: float) -> None:
         """PX4 SITL scales its link-loss timeouts by the speed factor: pass the vehicle's --speed."""

@@ -148,3 +148,15 @@ def test_motor_at_half_thrust_failure_detector_as_px4(breaker):
         assert ap.armed == (breaker == 121212)  # terminate only with the breaker released
     else:
         assert tilt["max"] < math.radians(60.0) + 0.1 and ap.armed  # flies on with the thrust it has
+
+
+def test_prearm_refuses_while_the_estimator_is_not_ready():
+    sim = Simulation(SimConfig(controller="pid", params={"CTRL_TYPE": 0}))
+    ap = sim.autopilot
+    r = sim.sensors.read(sim.quad)
+    r.estimator_ready = False
+    ap.update(0.0, r, 0.002)
+    assert ap.arm() == (False, "estimator not ready") and not ap.armed
+    r.estimator_ready = True
+    ap.update(0.002, r, 0.002)
+    assert ap.arm() == (True, "") and ap.armed

@@ -102,7 +102,8 @@ class MavlinkServer:
         self.tickers.append(fn)
 
     def offboard_seen(self) -> None:
-        """Kept for the services: the autopilot restarts its offboard-loss timer on every setpoint itself."""
+        """An offboard setpoint arrived: the commander restarts its offboard-loss timer (on sim time)."""
+        self.ap.offboard_setpoint_seen()
 
     # ------------------------------------------------------------------ addressing
     @staticmethod
