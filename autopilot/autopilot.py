@@ -173,7 +173,7 @@ class Autopilot(ModeHooks):
         if self.t_s < self.ready_after_s:
             return False, "estimator not aligned yet"
         if not r.estimator_ready:
-            return False, "estimator not ready"  # PX4's pre-arm refusal, reason in STATUSTEXT
+            return False, r.estimator_reason or "estimator not ready"  # PX4's pre-arm refusal (STATUSTEXT)
         if not (r.att_valid and r.hgt_valid):
             return False, "no attitude or height estimate"
         if self.battery.charge_state >= 3:

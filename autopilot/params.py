@@ -13,6 +13,8 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+from autopilot.params_sensing import SENSING_ROWS
+
 INT32 = "INT32"
 REAL32 = "REAL32"
 
@@ -137,10 +139,6 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("SIM_MOT_TAU", R, 0.03, 0.0, 1.0, "s", "Motor first-order time constant"),
     _p("SIM_MOT_WMAX", R, 1100.0, 100.0, 5000.0, "rad/s", "Maximum rotor speed"),
     _p("SIM_MOT_WMIN", R, 0.0, 0.0, 1000.0, "rad/s", "Minimum rotor speed while armed"),
-    _p("SIM_MOT1_THR", R, 1.0, 0.0, 1.0, "", "Motor 1 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
-    _p("SIM_MOT2_THR", R, 1.0, 0.0, 1.0, "", "Motor 2 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
-    _p("SIM_MOT3_THR", R, 1.0, 0.0, 1.0, "", "Motor 3 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
-    _p("SIM_MOT4_THR", R, 1.0, 0.0, 1.0, "", "Motor 4 thrust factor (world fault: 1 healthy, 0.5 half thrust)"),
     _p("SIM_GRAVITY", R, 9.81, 0.0, 30.0, "m/s^2", "Gravitational acceleration g"),
     _p("SIM_GPS_NOISE", R, 0.0, 0.0, 10.0, "m", "GPS position noise (1 sigma; 0: ideal)"),
     _p("SIM_GPS_LAT_S", R, 0.0, 0.0, 1.0, "s", "GPS latency"),
@@ -194,7 +192,7 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_DA_MAX", R, 6.0, 0.0, 30.0, "m/s^2", "Bound on the MPC correction to the PID acceleration"),
     _p("MPC_DYAW_MAX", R, 0.5, 0.0, 10.0, "rad/s", "Bound on the MPC correction to the yaw-rate setpoint"),
     _p("MPC_QP_EXACT", I, 1, 0, 1, "", "QP: exact unconstrained solution when it is feasible, else OSQP (0: OSQP)"),
-)
+) + tuple(_p(*row) for row in SENSING_ROWS)  # sensors, estimator, failure injection (params_sensing.py)
 
 PARAMS_BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAM_TABLE}
 assert all(len(p.name) <= 16 for p in PARAM_TABLE), "MAVLink param ids are at most 16 characters"

@@ -4,9 +4,9 @@ model the flight software believes (AP_* left at Table II, the world's SIM_* cha
   .venv/bin/python benchmarks/model_mismatch.py [--seeds 3] [--workers 2] [--out docs/results.md]
 
 Cases: nominal; mass +30 % (SIM_MASS 1.95 kg); drag x2 (SIM_MU_X/Y/Z 0.2, 0.2, 0.4); motor 1 at 85 % thrust
-(SIM_MOT1_THR 0.85). Each in Table III and Table IV wind, PID and PID-MPC, seeds 1..N, headless flights of
-missions/paper_table1.plan (the `sitl fly` path). The table replaces the section between the markers below
-in docs/results.md (the rest of the page is make_results.py's).
+(`--inject 0:motor1:0.85`, the world's motor fault). Each in Table III and Table IV wind, PID and PID-MPC,
+seeds 1..N, headless flights of missions/paper_table1.plan (the `sitl fly` path). The table replaces the
+section between the markers below in docs/results.md (the rest of the page is make_results.py's).
 """
 
 from __future__ import annotations
@@ -22,15 +22,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sitl.compare import fly_one  # noqa: E402
+from autopilot.mission.qgc import load_mission  # noqa: E402
+from sitl.faults import parse_inject  # noqa: E402
+from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics  # noqa: E402
 
 PLAN = str(ROOT / "missions" / "paper_table1.plan")
 CASES = {
     "nominal": {},
     "mass +30 %": {"SIM_MASS": 1.95},
     "drag x2": {"SIM_MU_X": 0.2, "SIM_MU_Y": 0.2, "SIM_MU_Z": 0.4},
-    "motor 1 at 85 %": {"SIM_MOT1_THR": 0.85},
+    "motor 1 at 85 %": {},
 }
+FAULTS = {"motor 1 at 85 %": ["0:motor1:0.85"]}
 WINDS = ("table3", "table4")
 CONTROLLERS = ("pid", "pid-mpc")
 BEGIN, END = "<!-- model-mismatch:begin -->", "<!-- model-mismatch:end -->"
@@ -38,8 +41,16 @@ BEGIN, END = "<!-- model-mismatch:begin -->", "<!-- model-mismatch:end -->"
 
 def _job(args):
     case, wind, controller, seed = args
-    r = fly_one(PLAN, wind, controller, seed, dict(CASES[case]))
-    m = r["metrics"]
+    params = dict(CASES[case])
+    if controller == "pid":
+        params["CTRL_TYPE"] = 0
+    cfg = SimConfig(mission=load_mission(PLAN), wind=wind, controller=controller, seed=seed, params=params,
+                    mission_name="paper_table1.plan", faults=[parse_inject(f) for f in FAULTS.get(case, [])])
+    sim = Simulation(cfg)
+    col = SampleCollector()
+    sim.sinks.append(col)
+    wall = fly_headless(sim)
+    m = run_metrics(sim, col, wall, "paper_table1.plan")
     return {"case": case, "wind": wind, "controller": controller, "seed": seed, "rms_3d": m["deviation_m"]["rms_3d"],
             "max_abs": max(m["deviation_m"]["max_abs"]), "mean_z": m["deviation_m"]["mean_abs"][2],
             "landed": m["landed"], "final_m": m["final_position_error_m"]}

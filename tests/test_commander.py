@@ -9,6 +9,7 @@ import pytest
 from vehicle_fixtures import PyGcs, mavlink, vehicle_starter
 
 from autopilot.types import SensorReading
+from sitl.faults import inject_failure, parse_inject
 from sitl.sim import SimConfig, Simulation
 
 M = mavlink
@@ -127,7 +128,9 @@ def test_motor_at_half_thrust_failure_detector_as_px4(breaker):
     sim = headless({"CTRL_TYPE": 0, "CBRK_FLIGHTTERM": breaker})
     ap = sim.autopilot
     assert step_until(sim, lambda s: ap.mode == "HOLD" and s.t_s > 6.0, 20.0)
-    sim.params.set("SIM_MOT1_THR", 0.5)
+    sim.params.set("SYS_FAILURE_EN", 1)
+    spec = parse_inject("0:motor1:0.5")  # sitl/faults.py: the world's per-motor thrust factor
+    assert inject_failure(sim, spec.unit, spec.ftype, spec.instance, spec.value) == M.MAV_RESULT_ACCEPTED
     tilt = {"over_s": 0.0, "max": 0.0}
 
     def watch(s):

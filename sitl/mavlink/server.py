@@ -16,6 +16,7 @@ from collections.abc import Callable
 
 from sitl.mavlink.actions import ActionService
 from sitl.mavlink.commands import ACCEPTED, TEMP_REJECTED, CommandService
+from sitl.mavlink.failure import FailureService
 from sitl.mavlink.flight_logs import LogService
 from sitl.mavlink.ftp import FtpService
 from sitl.mavlink.ftp_tree import VirtualTree
@@ -32,6 +33,7 @@ from sitl.mavlink.missions import MissionService
 from sitl.mavlink.offboard import OffboardService
 from sitl.mavlink.param_pack import pack_params
 from sitl.mavlink.params import ParamService
+from sitl.mavlink.sensor_streams import SensorStreams
 from sitl.mavlink.telemetry import TelemetryService
 
 SERVICES: list[Callable] = []  # further services: constructors taking the server, run after the core ones
@@ -76,6 +78,8 @@ class MavlinkServer:
         self.logs = LogService(self)
         self.ftp.tree.mount("fs/microsd/log", self.logs.directory)
         self.ftp.tree.add_file("@PARAM/param.pck", lambda: pack_params(self.params))
+        self.sensor_streams = SensorStreams(self)  # raw sensors, ESTIMATOR_STATUS, sensor/AHRS health
+        self.failures = FailureService(self)  # MAV_CMD_INJECT_FAILURE
         self.actions = ActionService(self)
         for extra in SERVICES:
             extra(self)
@@ -150,7 +154,7 @@ class MavlinkServer:
         return int(self.sim.t_s * 1000) & 0xFFFFFFFF
 
     def estimator_ok(self) -> bool:
-        return self.sim.t_s >= ESTIMATOR_ALIGN_S and self.ap.last_reading is not None
+        return self.sim.t_s >= ESTIMATOR_ALIGN_S and self.ap.last_reading is not None and self.sim.estimator.ready
 
     def landed_state(self) -> int:
         """EXTENDED_SYS_STATE.landed_state, from the autopilot's land detector as PX4 reports it."""
