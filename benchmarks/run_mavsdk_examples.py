@@ -11,14 +11,15 @@ benchmarks/mavsdk_grpc_shim first on PYTHONPATH (it maps `mavsdk` to `mavsdk_grp
 status and its output (errors printed are failures). ftp_list_dir.py expects a mavsdk_server on port 50051
 (it names a serial port that mavsdk_server then never opens): the runner starts mavsdk-grpc's mavsdk_server
 there on udpin://0.0.0.0:14540. Examples run in EXAMPLES_DIR (mission_import.py reads example-mission.plan
-from there, logfile_download.py writes its downloads there). manual_control.py loops forever by design: it
-passes if it is still flying without an error when the timeout stops it. Prints a line per example and a
-summary table.
+from there, logfile_download.py writes its downloads there). goto.py and manual_control.py loop forever by
+design: they pass if they are still running without an error when a 60 s timeout stops them. Prints a line
+per example and a summary table.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -32,7 +33,7 @@ HOME = "47.397742,8.545594,488"
 # the examples of the issue's must-show list, in its order; (name, runs forever)
 EXAMPLES = [
     ("takeoff_and_land.py", False), ("telemetry_takeoff_and_land.py", False), ("mission.py", False),
-    ("mission_raw.py", False), ("mission_import.py", False), ("geofence.py", False), ("goto.py", False),
+    ("mission_raw.py", False), ("mission_import.py", False), ("geofence.py", False), ("goto.py", True),
     ("do_orbit.py", False), ("offboard_position_ned.py", False), ("offboard_velocity_ned.py", False),
     ("offboard_velocity_body.py", False), ("offboard_position_velocity_ned.py", False),
     ("offboard_attitude.py", False), ("follow_me_example.py", False), ("manual_control.py", True),
@@ -64,14 +65,20 @@ def run_one(examples: Path, name: str, forever: bool, speed: float, timeout_s: f
                                   stderr=subprocess.DEVNULL, start_new_session=True)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SHIM), str(ROOT)]), PYTHONUNBUFFERED="1")
     t0 = time.monotonic()
+    # its own process group: a timeout stops the example and the mavsdk_server it started (which would keep
+    # port 14540 and starve the next example)
+    ex = subprocess.Popen([sys.executable, name], cwd=examples, env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        ex = subprocess.run([sys.executable, name], cwd=examples, env=env,
-                            capture_output=True, text=True, timeout=timeout_s)
-        rc, out = ex.returncode, ex.stdout + ex.stderr
-    except subprocess.TimeoutExpired as exc:
+        out, _ = ex.communicate(timeout=timeout_s)
+        rc = ex.returncode
+    except subprocess.TimeoutExpired:
         rc = None
-        out = (exc.stdout or b"").decode(errors="replace") + (exc.stderr or b"").decode(errors="replace")
+        os.killpg(ex.pid, signal.SIGKILL)
+        out, _ = ex.communicate()
     finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(ex.pid, signal.SIGKILL)
         if server is not None:
             os.killpg(server.pid, signal.SIGTERM)
             server.wait(10)

@@ -157,3 +157,18 @@ def test_set_home_roi_and_tune(v):
     fly(v, 25.0)
     assert ap.landed and math.hypot(ap.pos[0] - 6.0, ap.pos[1] + 4.0) < 0.5  # Return lands at the new home
     assert command(v, M.MAV_CMD_NAV_LAND) == M.MAV_RESULT_ACCEPTED  # Land on the ground: accepted (PX4)
+
+
+def test_ground_station_statustext_is_logged(tmp_path):
+    from mcap.reader import make_reader
+
+    from sitl.cli import open_recorder
+
+    v = Vehicle()
+    rec = open_recorder(str(tmp_path / "gcs.mcap"), v.sim, "")
+    v.server.recorder = rec
+    v.request(M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, b"operator: wind picking up", 0, 0))
+    rec.close()
+    with open(tmp_path / "gcs.mcap", "rb") as f:
+        texts = [m.data for _, _, m in make_reader(f).iter_messages(topics=["/events"])]
+    assert any(b"operator: wind picking up" in t for t in texts)
