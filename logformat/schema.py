@@ -121,6 +121,33 @@ SAMPLE_TOPICS: tuple[JsonTopic, ...] = (
         _f("rotor_cmd_radps", VEC4, "rad/s", "commanded rotor speeds"),
         _f("internals", OBJECT, "", "controller internals (gains, solve_ms, ...)"),
     ), "controller outputs"),
+    # realistic sensing (`--sensors realistic`): the estimate and the raw sensors, beside /truth/*
+    JsonTopic("/estimate/state", "sitl.EstimateState", (
+        _f("t_s", FLOAT, "s", sample=None),
+        _f("pos_m", VEC3, "m", "estimated position, ENU about home", sample="est_pos_m"),
+        _f("vel_mps", VEC3, "m/s", "estimated velocity, ENU", sample="est_vel_mps"),
+        _f("quat", VEC4, "", "estimated attitude (w, x, y, z), body FLU -> world ENU", sample="est_quat"),
+        _f("euler_rad", VEC3, "rad", "estimated roll, pitch, yaw", sample="est_euler_rad"),
+        _f("flags", INT, "", "ESTIMATOR_STATUS_FLAGS", sample="est_flags"),
+    ), "the onboard EKF's estimate (what the flight software flies on)", optional=True),
+    JsonTopic("/sensors/raw", "sitl.SensorsRaw", (
+        _f("t_s", FLOAT, "s", sample=None),
+        _f("imu_t_s", FLOAT, "s", "time of the IMU sample"),
+        _f("gyro_radps", VEC3, "rad/s", "gyro, body FLU (noise, bias)", sample="imu_gyro_radps"),
+        _f("accel_mps2", VEC3, "m/s^2", "specific force, body FLU (noise, bias)", sample="imu_accel_mps2"),
+        _f("gps_t_s", FLOAT, "s", "delivery time of the latest GPS fix"),
+        _f("gps_lla", VEC3, "deg, deg, m", "the receiver's latitude, longitude, altitude AMSL"),
+        _f("gps_vel_mps", VEC3, "m/s", "the receiver's velocity, ENU"),
+        _f("gps_eph_m", FLOAT, "m", "horizontal accuracy"),
+        _f("gps_epv_m", FLOAT, "m", "vertical accuracy"),
+        _f("baro_t_s", FLOAT, "s", "time of the latest baro sample"),
+        _f("baro_pa", FLOAT, "Pa", "static pressure"),
+        _f("baro_temp_c", FLOAT, "degC", "temperature"),
+        _f("mag_t_s", FLOAT, "s", "time of the latest magnetometer sample"),
+        _f("mag_gauss", VEC3, "gauss", "magnetic field, body FLU"),
+        _f("gps_satellites", INT, "", "satellites used"),
+        _f("gps_fix", INT, "", "GPS_FIX_TYPE"),
+    ), "the latest raw sample of each sensor (slower sensors repeat; their own times tell)", optional=True),
 )
 
 PROTO_TOPICS: tuple[ProtoTopic, ...] = (

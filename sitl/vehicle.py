@@ -27,7 +27,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl.cli import CliError, _add_common_flight_args, load_params, load_plan, make_wind, open_recorder
+from sitl.cli import CliError, _add_common_flight_args, load_faults, load_params, load_plan, make_wind, open_recorder
 from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
@@ -129,7 +129,8 @@ def build_simulation(args, params: dict):
     wind = make_wind(args.wind, args.seed)
     cfg = SimConfig(mission=mission, wind=args.wind, controller=controller, seed=args.seed, dt_s=args.dt,
                     home=parse_home(args.home), params=params,
-                    mission_name=Path(args.mission).name if args.mission else "")
+                    mission_name=Path(args.mission).name if args.mission else "",
+                    sensors=args.sensors, faults=load_faults(args))
     if getattr(args, "core", None):
         cfg.core = args.core
     try:
@@ -146,7 +147,6 @@ def build_simulation(args, params: dict):
 
 
 def run_vehicle_command(args) -> int:
-    from sitl.battery import Battery
     from sitl.mavlink.links import Link, LinkError, parse_url
     from sitl.mavlink.server import MavlinkServer
     from sitl.mavlink.signing import parse_key
@@ -167,8 +167,7 @@ def run_vehicle_command(args) -> int:
     exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
     sim = build_simulation(args, params)
-    battery = Battery(sim.params)
-    sim.sinks.append(battery)
+    battery = sim.battery
     links: list = []
     try:
         for i, spec in enumerate(specs):

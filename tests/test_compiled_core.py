@@ -16,7 +16,7 @@ from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
 
 ROOT = Path(__file__).resolve().parent.parent
 STATE = ("pos_m", "vel_mps", "quat", "omega_radps", "rotor_radps", "last_force_n", "last_accel_body", "last_u",
-         "on_ground", "t_s")
+         "on_ground", "t_s", "thrust_factor")
 
 
 @pytest.mark.parametrize("integrator", ["euler", "rk4"])
@@ -44,6 +44,7 @@ def test_state_written_through_the_interface_is_the_state_stepped():
     p = QuadParams()
     ref, fast = Quadrotor(p, pos_m=(0.0, 0.0, 30.0)), CompiledQuadrotor(p, pos_m=(0.0, 0.0, 30.0))
     for q in (ref, fast):
+        q.thrust_factor = (1.0, 0.5, 1.0, 1.0)  # a failed motor (sitl/faults.py)
         q.on_ground = False
         q.vel_mps = (1.0, -2.0, 0.5)
         q.omega_radps = (0.5, -0.4, 0.8)

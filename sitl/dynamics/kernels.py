@@ -4,8 +4,9 @@ as the readable reference `sitl/dynamics/quadrotor.py` (tests/test_compiled_core
 State vector s (17): pos 0-2, vel 3-5, quat 6-9 (w, x, y, z), omega 10-12, rotor speeds 13-16.
 Auxiliary vector a (11): wind load Phi 0-2 (eq. 4), specific force in the body frame 3-5, U 6-9 (eq. 1),
 on_ground 10 (1.0 / 0.0).
-Parameter vector p (16): mass, arm, kf, km, ixx, iyy, izz, jr, mu_x, mu_y, mu_z, motor_tau, w_min, w_max, g,
-motor-lag factor (1 - exp(-dt / tau), for the dt it was computed for).
+Parameter vector p (20): mass, arm, kf, km, ixx, iyy, izz, jr, mu_x, mu_y, mu_z, motor_tau, w_min, w_max, g,
+motor-lag factor (1 - exp(-dt / tau), for the dt it was computed for), per-motor thrust factors 16-19
+(injected motor faults, sitl/faults.py; 1 = healthy).
 
 Compiled once and cached on disk (numba `cache=True`, in __pycache__ next to this file, or NUMBA_CACHE_DIR when
 that directory is read-only).
@@ -18,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-N_STATE, N_AUX, N_PARAM = 17, 11, 16
+N_STATE, N_AUX, N_PARAM = 17, 11, 20
 EULER, RK4 = 0, 1
 
 
@@ -66,7 +67,7 @@ def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
     w2 = s[15] + k * (c2 - s[15])
     w3 = s[16] + k * (c3 - s[16])
     s[13], s[14], s[15], s[16] = w0, w1, w2, w3
-    w1s, w2s, w3s, w4s = w0 * w0, w1 * w1, w2 * w2, w3 * w3
+    w1s, w2s, w3s, w4s = w0 * w0 * p[16], w1 * w1 * p[17], w2 * w2 * p[18], w3 * w3 * p[19]
     kf, km, L = p[2], p[3], p[1]
     u0 = kf * (w1s + w2s + w3s + w4s)
     u1 = kf * L * (w1s - w2s - w3s + w4s)

@@ -31,11 +31,11 @@ class CompiledQuadrotor:
         self.pv = np.zeros(K.N_PARAM)
         self._lag_key: tuple[float, float] | None = None
         self.p = params or QuadParams()
+        self.thrust_factor = (1.0, 1.0, 1.0, 1.0)
         self.t_s = 0.0
         self.pos_m = pos_m
         self.quat = euler_to_quat(0.0, 0.0, yaw_rad)
         self.on_ground = pos_m[2] <= 0.0
-        self.a[5] = 0.0
 
     # ------------------------------------------------------------------ parameters
     @property
@@ -69,6 +69,8 @@ class CompiledQuadrotor:
     quat = property(lambda self: self._get(6, 10), lambda self, v: self._set(6, 10, v))
     omega_radps = property(lambda self: self._get(10, 13), lambda self, v: self._set(10, 13, v))
     rotor_radps = property(lambda self: self._get(13, 17), lambda self, v: self._set(13, 17, v))
+    thrust_factor = property(lambda self: tuple(self.pv[16:20].tolist()),
+                             lambda self, v: self.pv.__setitem__(slice(16, 20), v))
     last_force_n = property(lambda self: tuple(self.a[0:3].tolist()))
     last_accel_body = property(lambda self: tuple(self.a[3:6].tolist()))
     last_u = property(lambda self: tuple(self.a[6:10].tolist()))
