@@ -91,3 +91,49 @@ def test_the_injector_in_testing_vehicle_builds_the_cli_flags():
                                                                 "--link-seed", "5"]
     assert link_fault_args({"latency_ms": "in=20"}, None, (14550,)) == ["--link-latency-ms", "14550:in=20"]
     assert asyncio.iscoroutinefunction(blt.trips)
+
+
+def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
+    """MAVSDK's own retries over 10 % loss each way (+ duplication, reordering): the whole parameter list, set
+    and read back, a fence and a rally upload. Budgets: each step 5+ attempts, so a failure here is < 0.1 %."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
+    from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+    from mavsdk.asyncio.plugins.param import ParamAsync
+
+    from autopilot.params import PARAM_TABLE
+    from sitl.testing import vehicle
+
+    lat0, lon0 = int(blt.HOME[0] * 1e7), int(blt.HOME[1] * 1e7)
+    fence = [RawItem(s, 5, 5001, 0, 1, 4.0, 0.0, 0.0, 0.0, lat0 + dx, lon0 + dy, 0.0, 1)
+             for s, (dx, dy) in enumerate([(-5000, -5000), (-5000, 5000), (5000, 5000), (5000, -5000)])]
+    rally = [RawItem(s, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, lat0 + 1000 * s, lon0, 20.0, 2) for s in range(3)]
+
+    async def body(url: str) -> None:
+        async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+            await m.add_any_connection(url)
+            system = await m.first_autopilot(timeout_s=20.0)
+            assert system is not None
+            p, raw = ParamAsync(system), MissionRawAsync(system)
+            allp = await p.get_all_params()
+            assert len(allp.int_params) + len(allp.float_params) == len(PARAM_TABLE)
+            for alt in (7.5, 9.0, 11.25):
+                await p.set_param_float("MIS_TAKEOFF_ALT", alt)
+                assert await p.get_param_float("MIS_TAKEOFF_ALT") == alt
+            await raw.upload_geofence(fence)
+            await raw.upload_rally_points(rally)
+
+    with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
+                                                                         "reorder": 0.02},
+                 link_seed=5, link_faults_on="mavsdk", startup_timeout_s=60) as v:
+        asyncio.run(asyncio.wait_for(body(v.mavsdk_url), 120))
+        clean = blt.CleanLink(v.pymavlink_url)
+        try:
+            c = clean.conn
+            for mt, want in ((1, fence), (2, rally)):
+                c.mav.mission_request_list_send(1, 1, mt)
+                cnt = c.recv_match(type="MISSION_COUNT", blocking=True, timeout=3.0,
+                                   condition=f"MISSION_COUNT.mission_type=={mt}")
+                assert cnt is not None and cnt.count == len(want)  # stored whole
+        finally:
+            clean.close()
