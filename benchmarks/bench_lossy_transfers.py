@@ -138,7 +138,7 @@ async def trips(url: str, clean: CleanLink, n_trips: int, seed: int, timeout_s: 
                 ok = [raw_key(it) for it in got] == want
                 err = "" if ok else "download differs"
             except (MissionRawError, asyncio.TimeoutError) as exc:
-                ok, err = False, f"{stage}: {getattr(getattr(exc, '_result', None), 'result', exc)}"
+                ok, err = False, f"{stage}: {str(exc).split(';')[0]}"
             dt = time.monotonic() - t0
             stored = clean.stored()
             uploaded = ok or stage != "upload"
