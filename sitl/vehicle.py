@@ -8,7 +8,8 @@ One thread. The physics is the headless runner's Simulation, stepped on sim time
 sim time = speed x wall time since start; between chunks the links are read (select() wakes the loop as
 soon as a datagram arrives, so commands are answered at once) and the telemetry, transfers and failsafes
 run on the wall clock. When the CPU cannot hold the speed, the loop steps at most MAX_CHUNK_WALL_S worth of
-sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips.
+sim time per pass (so the links stay served) and lets the debt go after MAX_DEBT_S, counting the slips; it
+then says so on STATUSTEXT and stderr (sitl/pace.py), and prints the factor it held on stop (`held NNx`).
 Stalls (the process did not run for STALL_WALL_S or more: SIGSTOP, a suspended laptop, swapping): the lost
 wall time is dropped, not flown: sim time resumes where it stopped (resynchronise), so a 3 s stop at --speed 10
 is never 30 s of unobserved flight nor one huge physics step. Each stall is reported on STATUSTEXT (warning)
@@ -27,6 +28,7 @@ import time
 from pathlib import Path
 
 from sitl.cli import CliError, _add_common_flight_args, load_params, load_plan, make_wind, open_recorder
+from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
@@ -174,7 +176,7 @@ def run_vehicle_command(args) -> int:
             link.close()
         raise CliError(str(exc)) from None
     log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog)
+    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 
@@ -196,9 +198,12 @@ def run_vehicle_command(args) -> int:
             recorder.close(summary=summary)
         finally:
             server.close()
+    held = stats.get("achieved_speed", 0.0)
     if not args.quiet:
         print(f"sitl run: stopped ({stop.signal_name or 'done'}) at sim {sim.t_s:.1f} s, "
-              f"held {stats.get('achieved_speed', 0.0):.2f}x, log {log_path}", flush=True)
+              f"held {held:.2f}x, log {log_path}", flush=True)
+    if held < LOW_FRACTION * args.speed and stats.get("wall_time_s", 0.0) >= 1.0:
+        print(f"sitl run: asked for --speed {args.speed:g}, held {held:.2f}x", file=sys.stderr, flush=True)
     return 0
 
 
@@ -214,6 +219,8 @@ def _announce(sim, specs, args, log_path: str, signed: bool) -> None:
             how += f" (QGroundControl: UDP port {spec.port})"
         print(f"  {how}   [vehicle {spec.mode}:{spec.host}:{spec.port}]", flush=True)
     print(f"  log: {log_path}", flush=True)
+    if getattr(args, "foxglove", None):
+        print(f"  foxglove: ws://{args.foxglove} (Foxglove: Open connection > Foxglove WebSocket)", flush=True)
     if getattr(args, "ulog", None) is not None:
         print(f"  ulog: {args.ulog or str(Path(log_path).with_suffix('.ulg'))}", flush=True)
 
@@ -259,6 +266,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
     step_rate = 20000.0  # measured physics steps per CPU second (EWMA), to keep a chunk within the budget
     stalls, stall_lost_s = 0, 0.0
     last = wall0
+    pace = PaceMonitor(speed, start_wall, start_sim)
     while not stop.requested:
         max_chunk = max(10, min(chunk_cap, int(step_rate * MAX_CHUNK_WALL_S)))
         now = clock()
@@ -267,6 +275,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
             stall_lost_s += now - last
             wall0, sim0 = now, sim.t_s
             report_stall(server, now - last, speed, sim.t_s)
+            pace.restart(now, sim.t_s)  # a stall is reported as one; the held-speed window starts again
         last = now
         target = sim0 + speed * (now - wall0)
         n = int((target - sim.t_s) / dt + 1e-9)
@@ -284,6 +293,7 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 step_rate = 0.8 * step_rate + 0.2 * (n / took)
         server.poll()
         server.tick(clock())
+        _report_pace(pace, server, clock(), sim.t_s)
         busy_s += time.perf_counter() - t_busy
         if duration_s is not None and sim.t_s >= duration_s:
             break
@@ -299,7 +309,8 @@ def run_loop(sim, server, speed: float, stop: _Stop, duration_s: float | None = 
                 pass
     total_wall = max(clock() - start_wall, 1e-9)
     return {"wall_time_s": total_wall, "achieved_speed": (sim.t_s - start_sim) / total_wall, "slips": slips,
-            "cpu_busy_s": busy_s, "stalls": stalls, "stall_lost_s": stall_lost_s}
+            "cpu_busy_s": busy_s, "stalls": stalls, "stall_lost_s": stall_lost_s,
+            "lowest_window_speed": pace.lowest if pace.lowest != float("inf") else None}
 
 
 def report_stall(server, lost_wall_s: float, speed: float, sim_t_s: float) -> None:
@@ -307,3 +318,11 @@ def report_stall(server, lost_wall_s: float, speed: float, sim_t_s: float) -> No
             f"resynchronised at sim {sim_t_s:.1f} s")
     print(f"sitl run: {text}", file=sys.stderr, flush=True)
     server.statustext("warning", text)
+
+
+def _report_pace(pace: PaceMonitor, server, wall: float, sim_t: float) -> None:
+    """When the held speed factor drops below (or is back at) --speed: STATUSTEXT and stderr."""
+    msg = pace.update(wall, sim_t)
+    if msg is not None:
+        server.statustext("warning" if "cannot" in msg else "info", msg)
+        print(f"sitl run: {msg}", file=sys.stderr, flush=True)
