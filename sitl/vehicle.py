@@ -35,7 +35,7 @@ LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
 TICK_S = 0.004  # wall period of the loop when nothing arrives
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
-STALL_WALL_S = 0.5  # a pass of the loop this late means the process was stopped: resynchronise and report
+STALL_WALL_S = 1.0  # a pass of the loop this late means the process was stopped: resynchronise and report
 
 
 def add_run_subparser(subparsers) -> argparse.ArgumentParser:

@@ -98,8 +98,8 @@ def test_transfers_replace_the_mission_only_when_complete_and_valid(vehicles):
             if m is None:
                 continue
             if m.get_type() == "MISSION_REQUEST_INT":
-                assert m.seq == 1
-                rerequests += 1
+                assert m.seq in (0, 1)  # item 1 again, every second time a probe for 0 (docs/links.md)
+                rerequests += m.seq == 1
             else:
                 cancelled = m
         assert rerequests >= 2 and cancelled is not None and cancelled.type != M.MAV_MISSION_ACCEPTED

@@ -58,8 +58,11 @@ def test_rerequests_while_the_sender_stays_then_duplicates_stale_items_and_the_f
     gcs.send(its[0])  # a duplicate: stored once, no extra request for it
     # withhold item 1 for 3 s (less than the 5 s protocol timeout): the vehicle keeps asking for it
     seen = requests_until(gcs, 3.0)
-    assert all(m.get_type() == "MISSION_REQUEST_INT" and m.seq == 1 for m in seen)
-    assert len(seen) >= 3  # the first request and re-requests of it, none for anything else
+    assert all(m.get_type() == "MISSION_REQUEST_INT" for m in seen)
+    assert {m.seq for m in seen} == {0, 1}  # re-requests of 1, every second one a probe for 0
+    assert len(seen) >= 3
+    gcs.send(its[0])  # the answer to a probe: the vehicle asks for 1 again at once
+    assert gcs.wait("MISSION_REQUEST_INT", 1.0, lambda m: m.seq == 1)
     gcs.send(its[1])
     assert gcs.wait("MISSION_REQUEST_INT", 1.0, lambda m: m.seq == 2)
     gcs.send(its[2])

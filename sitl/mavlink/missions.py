@@ -3,15 +3,18 @@
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT for seq 0..n-1 -> MISSION_ITEM_INT -> MISSION_ACK with the
 mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requests the item it needs on its
 own wall-clock timeout (RETRY_S, longer when the measured round trip is: MAVSDK never resends an item by
-itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence
-from it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no
-extra request either: each one would spend the client's retry budget), except an item older than the last
-one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores requests
-beyond the one it expects, so the vehicle asks for the item after the stale one; a MISSION_COUNT from the same sender
-starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it is a
-client that gave up and restarted). Beyond PX4: the final MISSION_ACK is repeated
-(ACK_REPEAT_S) until the sender starts something else, because MAVSDK does not resend the last item when that
-ACK is lost (it would time out); like PX4 a duplicate of the last item is answered with the ACK again.
+itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence from
+it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no extra
+request either: each one would spend the client's retry budget), except an item older than the last one
+stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores requests beyond
+the one it expects, so the vehicle asks for the item after the stale one. Every second re-request of an item
+asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
+request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends starts again); a MISSION_COUNT
+from the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again";
+later it is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late
+copy. Beyond PX4: the final MISSION_ACK is repeated (ACK_REPEAT_S) until the sender starts something else,
+because MAVSDK does not resend the last item when that ACK is lost (it would time out); like PX4 a duplicate
+of the last item is answered with the ACK again.
 The received items are validated (autopilot.mission.model.validate_items) and replace the stored set only when
 the transfer is complete and valid; anything else leaves the good mission in place. Items are stored exactly
 as received (NaNs included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
@@ -41,6 +44,7 @@ M = mavlink
 RETRY_S = 0.25  # wall time before re-requesting an item (PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT)
 RETRY_MAX_S = 0.45  # never slower than this: MAVSDK counts a retry per 0.5 s without a request
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
+COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
 ACK_REPEAT_S = (0.25, 0.5, 1.0)  # the final ACK again, this long after the first, unless the sender moved on
 MAX_ITEMS = 10000
 TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
@@ -72,6 +76,7 @@ class Upload:
     first_request_wall: float = 0.0  # of the current item
     last_rx_wall: float = 0.0  # the sender last heard (a mission message of this transfer)
     retries: int = 0
+    probed: bool = False  # the last re-request asked for next_seq - 1 (see MissionService.tick)
 
     @property
     def next_seq(self) -> int:
@@ -251,6 +256,10 @@ class MissionService:
         if up is not None and not same_partner:
             self._ack(link, msg, M.MAV_MISSION_DENIED, mt)  # another ground station is uploading
             return
+        if same_partner and (up.mission_type, up.count) == (mt, count) and up.next_seq > 0 \
+                and now - up.last_rx_wall < COUNT_DUPLICATE_S:
+            up.last_rx_wall = now  # a late copy of this transfer's count (its items are arriving): no restart
+            return
         if count > MAX_ITEMS:
             self._ack(link, msg, M.MAV_MISSION_NO_SPACE, mt)
             return
@@ -270,6 +279,7 @@ class MissionService:
         if first:
             up.first_request_wall = now
             up.retries = 0
+            up.probed = False
         else:
             up.retries += 1
             self.rerequests += 1
@@ -293,7 +303,10 @@ class MissionService:
         seq = int(msg.seq)
         if seq != up.next_seq:
             self.duplicates_ignored += 1  # a duplicate, late or reordered item: not stored
-            if seq < up.next_seq - 1:
+            if seq == up.next_seq - 1 and up.probed:
+                up.probed = False  # the answer to our probe: the sender now expects next_seq, ask for it
+                self._request_next(now, first=False)
+            elif seq < up.next_seq - 1:
                 # the sender went back (it answered a stale request: MAVSDK then waits for exactly seq + 1 and
                 # ignores anything higher): ask for seq + 1 to walk it forward again
                 self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq + 1,
@@ -382,7 +395,18 @@ class MissionService:
             self.s.statustext("warning", f"{TYPE_NAMES[up.mission_type]} upload timed out at item "
                                          f"{up.next_seq}; kept the previous one")
         elif up is not None and now - up.last_request_wall >= self.retry_s():
-            self._request_next(now, first=False)
+            if up.retries % 2 == 1 and up.next_seq > 0:
+                # every second re-request asks for the item before: MAVSDK counts its sends of one item against
+                # 5 and ignores requests beyond the one it expects; answering next_seq - 1 puts it back to
+                # expecting next_seq, and the request for next_seq that follows is a fresh item to it
+                up.retries += 1
+                up.probed = True
+                up.last_request_wall = now
+                self.rerequests += 1
+                self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, up.next_seq - 1,
+                                                                          up.mission_type))
+            else:
+                self._request_next(now, first=False)
         fin = self.finished
         if fin is not None and fin.repeats < len(ACK_REPEAT_S) and now - fin.wall >= ACK_REPEAT_S[fin.repeats]:
             fin.repeats += 1
