@@ -35,6 +35,7 @@ class SensorReading:
     satellites: int = 12
     eph_m: float = 0.5
     epv_m: float = 0.8
+    # the estimator's health (set by the estimator; True with ideal sensing): the commander reacts to them
     pos_valid: bool = True
     vel_valid: bool = True
     hgt_valid: bool = True

@@ -12,6 +12,7 @@ numpy SeedSequence spawned per consumer, and nothing reads the wall clock here.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +23,9 @@ from autopilot.control.base import Airframe
 from autopilot.mission.model import Mission
 from autopilot.params import ParamStore
 from autopilot.types import RefSample
-from sitl.dynamics.quadrotor import QuadParams, Quadrotor
+from sitl.battery import Battery
+from sitl.dynamics.quadrotor import QuadParams
+from sitl.dynamics.quadrotor_compiled import make_quadrotor
 from sitl.faults import FaultSpec, FaultState, inject_failure
 from sitl.sample import SAMPLE_RATE_HZ, FlightSample, SampleSink
 from sitl.sensors import SensorModel, SensorSuite
@@ -52,6 +55,9 @@ class SimConfig:
     home: tuple[float, float, float] | None = None
     params: dict = field(default_factory=dict)
     mission_name: str = ""
+    # dynamics core: "python" (the readable reference) or "numba" (compiled, sitl/dynamics/kernels.py; equal
+    # results); the default comes from SITL_CORE
+    core: str = field(default_factory=lambda: os.environ.get("SITL_CORE", "python"))
     sensors: str = "ideal"  # ideal (the paper's: the state itself) | realistic (sensor models + EKF)
     faults: list[FaultSpec] = field(default_factory=list)  # scheduled failures (`--inject`), sim times
 
@@ -67,7 +73,7 @@ class Simulation:
         seeds = np.random.SeedSequence(cfg.seed).spawn(2)
         self.rng_sensors = np.random.default_rng(seeds[0])
         self.home = cfg.home or (cfg.mission.home if cfg.mission and cfg.mission.home else DEFAULT_HOME)
-        self.quad = Quadrotor(QuadParams.from_params(self.params), cfg.integrator)
+        self.quad = make_quadrotor(cfg.core, QuadParams.from_params(self.params), cfg.integrator)
         self.wind = wind if wind is not None else load_wind_model(cfg.wind, cfg.seed)
         self.faults = FaultState()
         self.sensors, self.estimator = make_sensing(cfg.sensors, self.params, self.rng_sensors, self.home,
@@ -75,6 +81,7 @@ class Simulation:
         self.fault_schedule = sorted(cfg.faults, key=lambda f: f.t_s)
         if self.fault_schedule:
             self.params.set("SYS_FAILURE_EN", 1)  # asking for a fault on the command line enables injection
+        self.battery = Battery(self.params)  # the world's pack; the autopilot reads its power module
         controller = make_controller(cfg.controller, self.params, Airframe.from_params(self.params))
         self.autopilot = Autopilot(self.params, self.home, controller, cfg.mission)
         self.sinks: list[SampleSink] = []
@@ -145,6 +152,9 @@ class Simulation:
                 out, self.ref = ap.update(t, reading, dt * ctrl_div)
                 self.rotor_cmd = out.rotor_cmd_radps
             if k % sample_div == 0:
+                bat = self.battery
+                bat.update(t, quad.rotor_radps)
+                ap.update_battery(t, bat.voltage_v, bat.current_a)
                 self._sample(t)
             w = wind.velocity_mps(t, quad.pos_m, self.ref)
             if self.wind_scale != 1.0:

@@ -35,7 +35,7 @@ LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
 TICK_S = 0.004  # wall period of the loop when nothing arrives
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
-STALL_WALL_S = 0.5  # a pass of the loop this late means the process was stopped: resynchronise and report
+STALL_WALL_S = 1.0  # a pass of the loop this late means the process was stopped: resynchronise and report
 
 
 def add_run_subparser(subparsers) -> argparse.ArgumentParser:
@@ -131,6 +131,8 @@ def build_simulation(args, params: dict):
                     home=parse_home(args.home), params=params,
                     mission_name=Path(args.mission).name if args.mission else "",
                     sensors=args.sensors, faults=load_faults(args))
+    if getattr(args, "core", None):
+        cfg.core = args.core
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:
@@ -145,7 +147,6 @@ def build_simulation(args, params: dict):
 
 
 def run_vehicle_command(args) -> int:
-    from sitl.battery import Battery
     from sitl.mavlink.links import Link, LinkError, parse_url
     from sitl.mavlink.server import MavlinkServer
     from sitl.mavlink.signing import parse_key
@@ -166,8 +167,7 @@ def run_vehicle_command(args) -> int:
     exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
     sim = build_simulation(args, params)
-    battery = Battery(sim.params)
-    sim.sinks.append(battery)
+    battery = sim.battery
     links: list = []
     try:
         for i, spec in enumerate(specs):
