@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import html
 import json
 import math
 import os
@@ -368,61 +367,36 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _summary_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
-    rows: list[tuple[str, str]] = []
-    for key, value in metrics.items():
-        if key == "segments":
-            continue
-        if isinstance(value, dict):
-            for sub, v in value.items():
-                if isinstance(v, dict):
-                    for sub2, v2 in v.items():
-                        rows.append((f"{key}.{sub}.{sub2}", _fmt(v2)))
-                else:
-                    rows.append((f"{key}.{sub}", _fmt(v)))
-        else:
-            rows.append((key, _fmt(value)))
+def run_identity(log: FlightLog, metrics: dict[str, Any], kind: str) -> dict[str, Any]:
+    """mission, wind, controller, seed for the page, filled for every kind of flight: a linked flight's
+    mission was uploaded over MAVLink (its size from MISSION_COUNT); a ground log has no run_config."""
+    run = {k: metrics.get(k) for k in ("mission", "wind", "controller", "seed")}
+    if not run["mission"]:
+        counts = [m.data.get("count") for m in log.messages("/mavlink/in/MISSION_COUNT") + log.messages(
+            "/mavlink/out/MISSION_COUNT") if isinstance(m.data, dict) and m.data.get("mission_type", 0) == 0]
+        run["mission"] = (f"uploaded over MAVLink ({counts[-1]} items)" if counts else
+                          "none (no plan loaded or uploaded)" if kind == "vehicle" else "not in a ground log")
+    for k in ("wind", "controller", "seed"):
+        if run[k] in (None, ""):
+            run[k] = "not in a ground log" if kind == "ground" else "unknown"
+    return run
+
+
+def estimate_rows(log: FlightLog, records: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
+    """Estimate vs truth for every /estimate/* JSON topic with a pos_m field (the estimator's position)."""
+    from gcs_scripts.report import num
+
+    truth = {m.log_time_ns: m.data.get("pos_m") for m in log.messages("/truth/state") if isinstance(m.data, dict)}
+    rows = []
+    for topic in sorted(t for t in log.topics if t.startswith("/estimate/")):
+        errs = [[e - t for e, t in zip(m.data["pos_m"], truth[m.log_time_ns], strict=True)]
+                for m in log.messages(topic) if isinstance(m.data, dict) and m.data.get("pos_m") is not None
+                and truth.get(m.log_time_ns) is not None and None not in m.data["pos_m"]]
+        if errs:
+            a = np.abs(np.array(errs, dtype=float))
+            rows.append((f"{topic} pos_m mean abs", ", ".join(num(float(v)) for v in a.mean(axis=0)), "m"))
+            rows.append((f"{topic} pos_m max abs", ", ".join(num(float(v)) for v in a.max(axis=0)), "m"))
     return rows
-
-
-def _write_index(out_dir: str, log_path: str, kind: str, metrics: dict[str, Any], info: dict[str, Any],
-                 figures: list[str], tables: list[str]) -> list[str]:
-    rows = _summary_rows(metrics)
-    segs = metrics.get("segments") or []
-    state = "complete" if info["complete"] else "truncated: read to its last whole chunk"
-    md = [f"# Flight analysis: {os.path.basename(log_path)}", "",
-          f"- log: `{log_path}` ({kind} log, {state})",
-          f"- samples / messages: {info['samples']}", "", "## Summary", "", "| metric | value |", "|---|---|"]
-    md += [f"| {k} | {v} |" for k, v in rows]
-    if segs:
-        md += ["", "## Segments", "", "| segment | t_start [s] | t_end [s] | deviation |",
-               "|---|---|---|---|"]
-        for s in segs:
-            dev = s.get("deviation_m", {})
-            dev_text = "; ".join(f"{k}: {_fmt(v)}" for k, v in dev.items()) if isinstance(dev, dict) else ""
-            md.append(f"| {s.get('name')} | {_fmt(s.get('t_start'))} | {_fmt(s.get('t_end'))} | {dev_text} |")
-    md += ["", "## Figures", ""]
-    md += [f"![{f}]({f})" for f in figures]
-    md += ["", "## Data (CSV, time first)", ""] + [f"- [{c}]({c})" for c in tables]
-    md += ["", "Metrics: [metrics.json](metrics.json)", ""]
-    with open(os.path.join(out_dir, "index.md"), "w") as f:
-        f.write("\n".join(md))
-
-    esc = html.escape
-    body = [f"<h1>Flight analysis: {esc(os.path.basename(log_path))}</h1>",
-            f"<p>{esc(kind)} log, {esc(state)}; {info['samples']} samples</p>",
-            "<h2>Summary</h2><table border='1' cellpadding='3' style='border-collapse:collapse'>",
-            "<tr><th>metric</th><th>value</th></tr>"]
-    body += [f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>" for k, v in rows]
-    body.append("</table><h2>Figures</h2>")
-    body += [f"<div><img src='{esc(f)}' alt='{esc(f)}' style='max-width:100%'></div>" for f in figures]
-    body.append("<h2>Data</h2><ul>")
-    body += [f"<li><a href='{esc(c)}'>{esc(c)}</a></li>" for c in tables + ["metrics.json"]]
-    body.append("</ul>")
-    with open(os.path.join(out_dir, "index.html"), "w") as f:
-        f.write("<!doctype html><html><head><meta charset='utf-8'><title>Flight analysis</title></head><body>"
-                + "\n".join(body) + "</body></html>\n")
-    return ["index.md", "index.html"]
 
 
 def analyze(log_path: str, out_dir: str, ulog: str | None = None) -> dict[str, Any]:
@@ -451,6 +425,7 @@ def analyze(log_path: str, out_dir: str, ulog: str | None = None) -> dict[str, A
         if ulog:
             raise AnalyzeError(f"{log_path}: --ulog needs a vehicle log (sitl fly/run --log); this is a ground log")
         kind = "ground"
+        records = []
         extra = _ground_outputs(log, out_dir, files)
         if not files:
             raise AnalyzeError(f"{log_path}: neither flight samples nor ground positions/attitude in the log")
@@ -463,7 +438,11 @@ def analyze(log_path: str, out_dir: str, ulog: str | None = None) -> dict[str, A
     figures = [f for f in files if f.endswith(".png")]
     tables = [f for f in files if f.endswith(".csv")]
     info = {"complete": log.complete, "samples": n}
-    pages = _write_index(out_dir, log_path, kind, metrics, info, figures, tables)
+    from gcs_scripts.report import write_index
+
+    estimate = estimate_rows(log, records) if kind == "vehicle" else []
+    pages = write_index(out_dir, log_path, kind, metrics, info, figures, tables, run_identity(log, metrics, kind),
+                        estimate)
     return {"kind": kind, "metrics": metrics, "files": files + ["metrics.json"] + pages, "samples": n,
             "complete": log.complete, **{k: v for k, v in extra.items() if k != "landed"}}
 
