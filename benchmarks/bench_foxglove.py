@@ -2,11 +2,12 @@
 
 A headless PID flight of the paper's Table I mission (sitl.sim, the one flight loop), interleaved rounds of:
 no log; `--foxglove` and no client; `--foxglove` with one client subscribed to every channel (a
-websockets client in a thread of this process, decoding nothing); and the same three with `--log`.
+websockets client in its own process, as the Foxglove app would be, counting messages); and the same three
+with `--log`.
 Wall time includes closing the writer (a writer still draining counts against the flight). Best of --repeat.
 Budget (issue 14): <= 10 % with one client; nothing measurable without a client.
 
-Usage: .venv/bin/python benchmarks/bench_foxglove.py [--repeat K]
+Usage: .venv/bin/python benchmarks/bench_foxglove.py [--repeat K]   (--client URL: the client process)
 """
 
 from __future__ import annotations
@@ -16,9 +17,9 @@ import asyncio
 import json
 import os
 import socket
+import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -32,54 +33,58 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-class Client(threading.Thread):
-    """Subscribes to every advertised channel and counts the binary messages."""
+async def _client(url: str) -> None:
+    """Subscribe to every advertised channel; print "subscribed" once, the message count on stdin's end."""
+    import websockets
+
+    end = time.monotonic() + 30
+    while True:
+        try:
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None)
+            break
+        except OSError:
+            if time.monotonic() > end:
+                return
+            await asyncio.sleep(0.05)
+    loop = asyncio.get_running_loop()
+    stop = loop.run_in_executor(None, sys.stdin.read)
+    count = sub_id = 0
+    async with ws:
+        while not stop.done():
+            try:
+                msg = await asyncio.wait_for(ws.recv(), 0.2)
+            except (asyncio.TimeoutError, TimeoutError):
+                continue
+            if isinstance(msg, bytes):
+                count += 1
+                continue
+            doc = json.loads(msg)
+            if doc.get("op") == "advertise":
+                subs = []
+                for ch in doc["channels"]:
+                    sub_id += 1
+                    subs.append({"id": sub_id, "channelId": ch["id"]})
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                if sub_id >= 10:
+                    print("subscribed", flush=True)
+    print(count, flush=True)
+
+
+class Client:
+    """The client process."""
 
     def __init__(self, url: str) -> None:
-        super().__init__(daemon=True)
-        self.url, self.count, self.subscribed = url, 0, threading.Event()
-        self._halt = threading.Event()
+        self.proc = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--client", url],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
-    def run(self) -> None:
-        asyncio.run(self._main())
+    def wait_subscribed(self) -> None:
+        line = self.proc.stdout.readline()
+        if "subscribed" not in line:
+            raise RuntimeError(f"the client did not subscribe: {line!r}")
 
-    async def _main(self) -> None:
-        import websockets
-
-        end = time.monotonic() + 30
-        while True:
-            try:
-                ws = await websockets.connect(self.url, subprotocols=["foxglove.sdk.v1"], max_size=None,
-                                              ping_interval=None)
-                break
-            except OSError:
-                if time.monotonic() > end:
-                    return
-                await asyncio.sleep(0.05)
-        sub_id = 0
-        async with ws:
-            while not self._halt.is_set():
-                try:
-                    msg = await asyncio.wait_for(ws.recv(), 0.2)
-                except (asyncio.TimeoutError, TimeoutError):
-                    continue
-                except Exception:
-                    return
-                if isinstance(msg, bytes):
-                    self.count += 1
-                    continue
-                doc = json.loads(msg)
-                if doc.get("op") == "advertise":
-                    subs = []
-                    for ch in doc["channels"]:
-                        sub_id += 1
-                        subs.append({"id": sub_id, "channelId": ch["id"]})
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                    if sub_id >= 10:
-                        self.subscribed.set()
-
-    def stop(self) -> None:
-        self._halt.set()
+    def stop(self) -> int:
+        out, _ = self.proc.communicate("", timeout=30)
+        return int(out.split()[-1]) if out.split() else 0
 
 
 def flight_once(log: bool, fox: str | None, tmp: str) -> tuple[float, int]:
@@ -101,8 +106,7 @@ def flight_once(log: bool, fox: str | None, tmp: str) -> tuple[float, int]:
         rec.start_live("127.0.0.1", port)
         if fox == "client":
             client = Client(f"ws://127.0.0.1:{port}")
-            client.start()
-            client.subscribed.wait(30)
+            client.wait_subscribed()
     wall = fly_headless(sim)
     t0 = time.perf_counter()
     if rec is not None:
@@ -111,16 +115,18 @@ def flight_once(log: bool, fox: str | None, tmp: str) -> tuple[float, int]:
     n = 0
     if client is not None:
         time.sleep(0.2)
-        client.stop()
-        client.join(5)
-        n = client.count
+        n = client.stop()
     return wall, n
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--client", metavar="URL", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.client:
+        asyncio.run(_client(args.client))
+        return 0
     variants = [(False, None), (False, "no-client"), (False, "client"), (True, None), (True, "no-client"),
                 (True, "client")]
     best: dict = {}

@@ -98,7 +98,7 @@ def test_vehicle_report_files(vehicle):
     index = open(os.path.join(out, "index.md")).read()
     for name in VEHICLE_FIGURES + VEHICLE_CSV:
         assert f"({name})" in index
-    assert "deviation_m.mean_abs" in index
+    assert "| deviation: mean abs | x " in index and "| m |" in index  # with its unit
     assert "<img" in open(os.path.join(out, "index.html")).read()
     assert set(result["files"]) >= set(VEHICLE_FIGURES + VEHICLE_CSV + ["metrics.json", "index.md"])
 
@@ -183,7 +183,7 @@ def test_ground_log_track_attitude_and_null_metrics(tmp_path, vehicle):
     assert metrics["deviation_m"]["mean_abs"] is None and metrics["sim_time_s"] is None
     assert metrics["rotor_rpm"] == {"min": None, "max": None}
     assert metrics["landed"] is True
-    assert "| landed | true |" in (out / "index.md").read_text()
+    assert "| landed | yes |" in (out / "index.md").read_text()
 
 
 def test_ground_log_without_home_uses_the_first_fix(tmp_path):
