@@ -46,7 +46,8 @@ STREAMS: tuple[tuple[int, str, float | None], ...] = (
 )
 # streams other services register (their builders live there): id -> default interval, for tools and benches
 SERVICE_STREAMS_S: dict[int, float] = {M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.5,
-                                       M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.5}
+                                       M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.5,
+                                       M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0}  # sensor_streams.py
 DEFAULT_INTERVALS_S: dict[int, float] = {i: iv for i, _, iv in STREAMS if iv is not None} | SERVICE_STREAMS_S
 
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG
