@@ -48,7 +48,12 @@ def assert_close(a, b, rel=1e-9, path="metrics"):
 
 
 def run_metrics(samples) -> dict:
-    return json.loads(json.dumps(compute_metrics(FlightSeries.from_records(samples), dict(META))))
+    """The run's metrics as sitl.sim.run_metrics makes them (estimation error added when the samples carry an
+    estimate, as the synthetic ones do)."""
+    from autopilot.mission.estimation_metrics import add_estimation_error
+
+    m = add_estimation_error(compute_metrics(FlightSeries.from_records(samples), dict(META)), samples)
+    return json.loads(json.dumps(m))
 
 
 def write_vehicle_log(path: str, samples, summary: dict | None) -> None:
@@ -112,8 +117,10 @@ def test_truncated_vehicle_log_is_analysed_up_to_its_last_chunk(vehicle, tmp_pat
     n = result["samples"]
     assert not result["complete"] and 0 < n < len(samples)
     # no summary in a killed log: wall time is unknown, the rest equals the metrics of the surviving samples
-    expected = json.loads(json.dumps(compute_metrics(FlightSeries.from_records(samples[:n]),
-                                                     {**META, "wall_time_s": None, "mpc": None})))
+    from autopilot.mission.estimation_metrics import add_estimation_error
+
+    expected = json.loads(json.dumps(add_estimation_error(compute_metrics(
+        FlightSeries.from_records(samples[:n]), {**META, "wall_time_s": None, "mpc": None}), samples[:n])))
     assert_close(expected, result["metrics"])
 
 
@@ -179,7 +186,8 @@ def test_ground_log_track_attitude_and_null_metrics(tmp_path, vehicle):
     d = att[:, 3] - (math.pi / 2 - yaw)  # NED heading -> ENU yaw, up to whole turns
     np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-12)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics) == set(vehicle[1])  # same keys as a vehicle log's metrics
+    # same keys as a vehicle log's metrics, less the estimator's (only a vehicle log knows whether one ran)
+    assert set(metrics) == set(vehicle[1]) - {"sensors", "estimation_error"}
     assert metrics["deviation_m"]["mean_abs"] is None and metrics["sim_time_s"] is None
     assert metrics["rotor_rpm"] == {"min": None, "max": None}
     assert metrics["landed"] is True
