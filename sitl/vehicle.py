@@ -131,6 +131,8 @@ def build_simulation(args, params: dict):
                     home=parse_home(args.home), params=params,
                     mission_name=Path(args.mission).name if args.mission else "",
                     sensors=args.sensors, faults=load_faults(args))
+    if getattr(args, "core", None):
+        cfg.core = args.core
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:
