@@ -16,7 +16,6 @@ import pytest
 from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
 from mcap.writer import CompressionType, Writer
 
-from autopilot.mission.estimation_metrics import add_estimation_error
 from autopilot.mission.metrics import FlightSeries, compute_metrics
 from gcs_scripts.analyze import add_analyze_subparser, analyze, run_analyze
 from sitl.log_tools import synthetic_samples
@@ -49,9 +48,12 @@ def assert_close(a, b, rel=1e-9, path="metrics"):
 
 
 def run_metrics(samples) -> dict:
-    """As the flight loop's run_metrics: the metrics plus, for samples with an estimate, estimation_error."""
-    return json.loads(json.dumps(add_estimation_error(compute_metrics(FlightSeries.from_records(samples),
-                                                                      dict(META)), samples)))
+    """The run's metrics as sitl.sim.run_metrics makes them (estimation error added when the samples carry an
+    estimate, as the synthetic ones do)."""
+    from autopilot.mission.estimation_metrics import add_estimation_error
+
+    m = add_estimation_error(compute_metrics(FlightSeries.from_records(samples), dict(META)), samples)
+    return json.loads(json.dumps(m))
 
 
 def write_vehicle_log(path: str, samples, summary: dict | None) -> None:
@@ -101,7 +103,7 @@ def test_vehicle_report_files(vehicle):
     index = open(os.path.join(out, "index.md")).read()
     for name in VEHICLE_FIGURES + VEHICLE_CSV:
         assert f"({name})" in index
-    assert "deviation_m.mean_abs" in index
+    assert "| deviation: mean abs | x " in index and "| m |" in index  # with its unit
     assert "<img" in open(os.path.join(out, "index.html")).read()
     assert set(result["files"]) >= set(VEHICLE_FIGURES + VEHICLE_CSV + ["metrics.json", "index.md"])
 
@@ -115,9 +117,10 @@ def test_truncated_vehicle_log_is_analysed_up_to_its_last_chunk(vehicle, tmp_pat
     n = result["samples"]
     assert not result["complete"] and 0 < n < len(samples)
     # no summary in a killed log: wall time is unknown, the rest equals the metrics of the surviving samples
-    expected = json.loads(json.dumps(add_estimation_error(
-        compute_metrics(FlightSeries.from_records(samples[:n]), {**META, "wall_time_s": None, "mpc": None}),
-        samples[:n])))
+    from autopilot.mission.estimation_metrics import add_estimation_error
+
+    expected = json.loads(json.dumps(add_estimation_error(compute_metrics(
+        FlightSeries.from_records(samples[:n]), {**META, "wall_time_s": None, "mpc": None}), samples[:n])))
     assert_close(expected, result["metrics"])
 
 
@@ -183,12 +186,12 @@ def test_ground_log_track_attitude_and_null_metrics(tmp_path, vehicle):
     d = att[:, 3] - (math.pi / 2 - yaw)  # NED heading -> ENU yaw, up to whole turns
     np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-12)
     metrics = json.loads((out / "metrics.json").read_text())
-    # same keys as a vehicle log's metrics, less the estimator's (a ground log has no truth to compare with)
+    # same keys as a vehicle log's metrics, less the estimator's (only a vehicle log knows whether one ran)
     assert set(metrics) == set(vehicle[1]) - {"sensors", "estimation_error"}
     assert metrics["deviation_m"]["mean_abs"] is None and metrics["sim_time_s"] is None
     assert metrics["rotor_rpm"] == {"min": None, "max": None}
     assert metrics["landed"] is True
-    assert "| landed | true |" in (out / "index.md").read_text()
+    assert "| landed | yes |" in (out / "index.md").read_text()
 
 
 def test_ground_log_without_home_uses_the_first_fix(tmp_path):
