@@ -49,7 +49,7 @@ def _job(args):
     sim = Simulation(cfg)
     col = SampleCollector()
     sim.sinks.append(col)
-    wall = fly_headless(sim)
+    wall = fly_headless(sim, max_sim_s=200.0)  # the mission takes ~70 s: a flight that never lands stops here
     m = run_metrics(sim, col, wall, "paper_table1.plan")
     return {"case": case, "wind": wind, "controller": controller, "seed": seed, "rms_3d": m["deviation_m"]["rms_3d"],
             "max_abs": max(m["deviation_m"]["max_abs"]), "mean_z": m["deviation_m"]["mean_abs"][2],

@@ -163,3 +163,32 @@ def test_prearm_refuses_while_the_estimator_is_not_ready():
     r.estimator_ready = True
     ap.update(0.002, r, 0.002)
     assert ap.arm() == (True, "") and ap.armed
+
+
+def test_motor_at_half_thrust_in_the_paper_cruise_is_logged():
+    """`sitl fly missions/paper_table1.plan --inject 22:motor1:0.5`: the fault and the failure detector's
+    verdict reach the flight's event stream (the MCAP /events topic), at sim times."""
+    from autopilot.mission.qgc import load_mission
+    from sitl.sim import SampleCollector, fly_headless
+
+    plan = load_mission("missions/paper_table1.plan")
+    sim = Simulation(SimConfig(mission=plan, controller="pid", params={"CTRL_TYPE": 0},
+                               faults=[parse_inject("22:motor1:0.5")]))
+    col = SampleCollector()
+    sim.sinks.append(col)
+    fly_headless(sim, max_sim_s=45.0)
+    injected = [t for t, _, text in col.events if text.startswith("failure injected: motor1")]
+    assert injected and abs(injected[0] - 22.0) < 0.01
+    cruise = [s for s in col.samples if s.t_s >= 22.0 and s.stage == "cruise"]
+    assert cruise  # the fault hit in the cruise
+    fd = [t for t, level, text in col.events if text.startswith("Critical failure detected")]
+    run = longest = 0
+    for s in col.samples:  # 10 ms apart
+        run = run + 1 if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > math.radians(61.0) else 0
+        longest = max(longest, run)
+    if longest >= 35:  # beyond FD_FAIL_R/P for more than FD_FAIL_R_TTRI: PX4's detector trips
+        assert fd
+    if not fd:
+        assert longest < 35
+    if fd:
+        assert fd[0] > 22.0 and sim.autopilot.armed  # CBRK_FLIGHTTERM engaged (PX4 default): warn only
