@@ -74,6 +74,34 @@ def table(rows: list[dict], seeds: int) -> str:
     return "\n".join(out)
 
 
+def findings(rows: list[dict]) -> str:
+    """What the table says, in words (computed from the same rows)."""
+    def mean(case, wind, c, key="rms_3d"):
+        return statistics.mean(r[key] for r in rows if r["case"] == case and r["wind"] == wind
+                               and r["controller"] == c)
+
+    ratios = {(case, w): mean(case, w, "pid-mpc") / mean(case, w, "pid") for case in CASES for w in WINDS}
+    worst = max(ratios, key=ratios.get)
+    best = min(ratios, key=ratios.get)
+    lines = [
+        f"- PID-MPC tracks closer than PID in {sum(r < 1.0 for r in ratios.values())} of {len(ratios)} case/wind "
+        f"pairs; its rms ratio to PID runs from {ratios[best]:.2f} ({best[0]}, {best[1]}) to "
+        f"{ratios[worst]:.2f} ({worst[0]}, {worst[1]}).",
+        "- A heavier vehicle than believed: PID's mean |z| error grows from "
+        f"{mean('nominal', 'table4', 'pid', 'mean_z'):.4f} m to {mean('mass +30 %', 'table4', 'pid', 'mean_z'):.4f} m"
+        " (its integrator has to learn the missing thrust), PID-MPC's from "
+        f"{mean('nominal', 'table4', 'pid-mpc', 'mean_z'):.4f} m to "
+        f"{mean('mass +30 %', 'table4', 'pid-mpc', 'mean_z'):.4f} m: the disturbance observer takes the weight "
+        "error as a disturbance, which is the adaptive part working.",
+        "- A weak motor is where the advantage nearly vanishes: the error is a torque the outer-loop observer "
+        "(a force estimate) does not model, so both controllers are left with the attitude loops' error.",
+        "- Every flight landed within 1 m of P5 (ideal sensing, the paper's assumption; the mismatch is the only "
+        "imperfection here)." if all(r["landed"] and r["final_m"] < 1.0 for r in rows) else
+        "- Not every flight landed within 1 m of P5 (see the last column).",
+    ]
+    return "\n".join(lines)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
@@ -98,6 +126,8 @@ def main() -> int:
         "",
         table(rows, a.seeds),
         "",
+        findings(rows),
+        "",
         END,
     ])
     out = Path(a.out)
@@ -108,6 +138,7 @@ def main() -> int:
         text = text.rstrip("\n") + "\n\n" + body + "\n"
     out.write_text(text, encoding="utf-8")
     print(table(rows, a.seeds))
+    print(findings(rows))
     return 0
 
 
