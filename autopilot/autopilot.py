@@ -423,7 +423,8 @@ class Autopilot(ModeHooks):
         self.commander.offboard_seen()
 
     def set_link_time_scale(self, scale: float) -> None:
-        """PX4 SITL scales its link-loss timeouts by the speed factor: pass the vehicle's --speed."""
+        """PX4 SITL scales its link-loss timeouts (data link, offboard, sticks) by the speed factor: pass the
+        vehicle's --speed."""
         self.commander.link_time_scale = max(float(scale), 1e-6)
 
     def update_battery(self, t_s: float, voltage_v: float, current_a: float) -> None:

@@ -104,14 +104,22 @@ def test_orbit_follow_me_and_manual_control(vehicles):
             assert await until(lambda: _mode_is(d, FlightMode.HOLD), 5.0)
             # manual_control: sticks first, then Position control
             mc = ManualControlAsync(d.system)
-            await mc.set_manual_control_input(0.0, 0.0, 0.5, 0.0)
+            sticks = [0.0, 0.0, 0.5, 0.0]
+
+            async def keep_sending():  # the example's loop: sticks at 10 Hz, whatever else the script does
+                while True:
+                    await mc.set_manual_control_input(*sticks)
+                    await asyncio.sleep(0.1)
+
+            sender = asyncio.create_task(keep_sending())
+            await mc.set_manual_control_input(*sticks)
             await mc.start_position_control()
             assert await until(lambda: _mode_is(d, FlightMode.POSCTL), 5.0)
             start = await position(d)
-            for _ in range(20):  # full pitch forward for 2 s of wall time
-                await mc.set_manual_control_input(1.0, 0.0, 0.5, 0.0)
-                await asyncio.sleep(0.1)
+            sticks[0] = 1.0  # full pitch forward for 2 s of wall time
+            await asyncio.sleep(2.0)
             moved = math.dist(start[:2], (await position(d))[:2])
+            sender.cancel()
             assert moved > 5.0
             # the sticks stop: RC loss (COM_RC_LOSS_T, scaled by the speed factor) -> Return, then disarm
             assert await until(lambda: _mode_is(d, FlightMode.RETURN_TO_LAUNCH), 10.0)

@@ -1,7 +1,7 @@
 """The Autopilot's side of the extra modes (a mixin, so autopilot.py keeps only one-line hooks).
 
 Public API for the MAVLink services: start_orbit, orbit_status, follow_target_update, manual_input,
-set_offboard_attitude, set_home, set_roi, set_link_time_scale. The hooks the Autopilot calls: _mode_reference
+set_offboard_attitude, set_home, set_roi (the link-time scale is the commander's). The hooks the Autopilot calls: _mode_reference
 (a RefSample for ORBIT, FOLLOW, POSCTL with sticks, the attitude modes), _mode_attitude (an AttitudeSetpoint
 or None), _mode_left (clean up), _mode_allowed (may this mode be selected now) and _check_rc_loss.
 """
@@ -27,7 +27,6 @@ class ModeHooks:
         self.sticks = ManualSticks(self.params)
         self.offboard_att: AttitudeSetpoint | None = None
         self.offboard_kind = "position"  # the latest offboard setpoint: position | attitude
-        self.link_time_scale = 1.0
         self.home_position = self.home  # what HOME_POSITION reports (DO_SET_HOME changes it)
         self.return_point = (0.0, 0.0)  # where Return flies (local ENU)
         self.roi: Vec3 | None = None  # DO_SET_ROI_LOCATION (local ENU): Hold and Mission point the nose at it
@@ -42,10 +41,6 @@ class ModeHooks:
         return af
 
     # ------------------------------------------------------------------ public API
-    def set_link_time_scale(self, scale: float) -> None:
-        """Timeouts of inputs from outside the simulation (sticks) are scaled by this (PX4's speed factor)."""
-        self.link_time_scale = max(float(scale), 1e-3)
-
     def start_orbit(self, center: tuple[float, float] | None, alt_m: float | None, radius_m: float,
                     speed_mps: float, yaw_behaviour: int) -> tuple[bool, str]:
         """DO_ORBIT: center (local ENU) None = keep the current orbit's, else circle where the vehicle is."""
@@ -162,7 +157,7 @@ class ModeHooks:
         manual = self.mode in ATTITUDE_STICK_MODES or self.mode == "POSCTL"
         if not manual or not self.armed or self.landed:
             return
-        timeout = float(self.params["COM_RC_LOSS_T"]) * self.link_time_scale
+        timeout = float(self.params["COM_RC_LOSS_T"]) * self.commander.link_time_scale
         if rc_lost(t, self.sticks.last_input_s, timeout):
             self.sticks.last_input_s = None  # once per loss
             action = RCL_ACTIONS.get(int(self.params["NAV_RCL_ACT"]))
