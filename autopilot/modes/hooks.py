@@ -1,9 +1,10 @@
 """The Autopilot's side of the extra modes (a mixin, so autopilot.py keeps only one-line hooks).
 
 Public API for the MAVLink services: start_orbit, orbit_status, follow_target_update, manual_input,
-set_offboard_attitude, set_home, set_roi (the link-time scale is the commander's). The hooks the Autopilot calls: _mode_reference
-(a RefSample for ORBIT, FOLLOW, POSCTL with sticks, the attitude modes), _mode_attitude (an AttitudeSetpoint
-or None), _mode_left (clean up), _mode_allowed (may this mode be selected now) and _check_rc_loss.
+set_offboard_attitude, set_home, set_roi (the link-time scale is the commander's). The hooks the Autopilot
+calls: _mode_reference (a RefSample for ORBIT, FOLLOW, POSCTL with sticks, the attitude modes),
+_mode_attitude (an AttitudeSetpoint or None), _mode_left (clean up), _mode_allowed (may this mode be
+selected now) and _check_rc_loss.
 """
 
 from __future__ import annotations
