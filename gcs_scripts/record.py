@@ -23,25 +23,7 @@ from typing import Any
 
 from gcs_scripts.errors import EXIT_INPUT, GcsError
 from gcs_scripts.link import Link
-
-
-def file_descriptor_set(message_cls: Any) -> bytes:
-    """The serialized FileDescriptorSet of a protobuf message type and its dependencies (dependencies first)."""
-    from google.protobuf import descriptor_pb2
-
-    fds = descriptor_pb2.FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(fd: Any) -> None:
-        if fd.name in seen:
-            return
-        seen.add(fd.name)
-        for dep in fd.dependencies:
-            add(dep)
-        fd.CopyToProto(fds.file.add())
-
-    add(message_cls.DESCRIPTOR.file)
-    return fds.SerializeToString()
+from logformat.protobuf import file_descriptor_set
 
 
 class GroundRecorder:

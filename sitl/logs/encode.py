@@ -14,9 +14,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from google.protobuf import descriptor_pb2
-from google.protobuf.descriptor import FileDescriptor
-
+from logformat.protobuf import file_descriptor_set  # noqa: F401 (re-exported for the writer)
 from logformat.schema import (
     BOOL,
     FLOAT,
@@ -73,24 +71,6 @@ def metadata_strings(data: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
             out[str(key)] = dumps(value).decode()
             encoded.append(str(key))
     return out, encoded
-
-
-def file_descriptor_set(message_cls: Any) -> bytes:
-    """Serialized FileDescriptorSet of a protobuf message class: its .proto file and every dependency,
-    dependencies first (the order protoc writes with --include_imports)."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    seen: set[str] = set()
-
-    def add(fd: FileDescriptor) -> None:
-        if fd.name in seen:
-            return
-        seen.add(fd.name)
-        for dep in fd.dependencies:
-            add(dep)
-        fd.CopyToProto(fds.file.add())
-
-    add(message_cls.DESCRIPTOR.file)
-    return fds.SerializeToString()
 
 
 def foxglove_class(schema_name: str) -> Any:
