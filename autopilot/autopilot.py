@@ -15,17 +15,13 @@ import math
 from collections.abc import Callable
 
 from autopilot.commander import Commander
+from autopilot.commander_api import CommanderApi
 from autopilot.control.base import Airframe, Controller
 from autopilot.control.pid import PidCascade
 from autopilot.guidance.segments import Hold, Segment, plan_chain
+from autopilot.guided import GuidedApi
 from autopilot.mission.geo import LocalFrame
-from autopilot.mission.model import (
-    AMSL_FRAMES,
-    NAV_LAND,
-    NAV_TAKEOFF,
-    POSITION_COMMANDS,
-    Mission,
-)
+from autopilot.mission.model import AMSL_FRAMES, NAV_LAND, NAV_TAKEOFF, POSITION_COMMANDS, Mission
 from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
@@ -51,7 +47,7 @@ def make_controller(name: str, params, airframe: Airframe | None = None) -> Cont
     raise ValueError(f"unknown controller {name!r} (pid | pid-mpc)")
 
 
-class Autopilot(ModeHooks):
+class Autopilot(GuidedApi, CommanderApi, ModeHooks):
     """Commander + navigator + controller, stepped by the flight loop at the control rate."""
 
     def __init__(self, params, home: tuple[float, float, float], controller: Controller,
@@ -359,85 +355,6 @@ class Autopilot(ModeHooks):
         self.queue = [*segs, td]
         self._set_mode("RTL")
         return True, ""
-
-    def goto(self, target: Vec3, yaw_rad: float | None = None,
-             speed_mps: float | None = None) -> tuple[bool, str]:
-        """Fly to a point and hold there (DO_REPOSITION); PX4 shows this as Hold."""
-        if not self.armed or self.landed:
-            return False, "not flying"
-        if not all(math.isfinite(v) for v in target):
-            return False, "target is not a finite position"
-        lim = limits_from_params(self.params, speed_mps if speed_mps and speed_mps > 0 else
-                                 self.speed_override_mps)
-        seg = plan_chain(self.t_s, [self.pos, target], lim, self.yaw, "hold", 1)[0]
-        if yaw_rad is not None:
-            seg = Segment(seg.t0, seg.T, seg.start, seg.end, (0, 0, 0), (0, 0, 0), yaw0=self.yaw, yaw1=yaw_rad,
-                          yaw_rate=lim.yaw_rate_radps, stage="hold")
-        self.queue = [seg, Hold(seg.t_end, seg.end, seg.yaw1, math.inf, "hold")]
-        self._set_mode("HOLD")
-        return True, ""
-
-    def set_offboard_setpoint(self, pos: Vec3 | None, vel: Vec3 = (0.0, 0.0, 0.0), yaw_rad: float | None = None,
-                              yaw_rate_radps: float = 0.0) -> None:
-        """An external setpoint (SET_POSITION_TARGET_*). pos None: velocity only (the reference position
-        moves with the commanded velocity from where the vehicle is)."""
-        yaw = self.yaw if yaw_rad is None else yaw_rad
-        self.offboard_kind = "position"
-        if pos is None:
-            moving = self.offboard_sp is not None and self._offboard_vel_only
-            base = self._offboard_ref(self.t_s).pos_m if moving else self.pos
-            self._offboard_vel_only = True
-            self._offboard_t0 = self.t_s
-            self._offboard_base = base
-            pos = base
-        else:
-            self._offboard_vel_only = False
-        self.offboard_sp = RefSample(pos, vel, (0.0, 0.0, 0.0), yaw, yaw_rate_radps, "offboard")
-        self.commander.offboard_seen()
-
-    def _offboard_ref(self, t: float) -> RefSample:
-        sp = self.offboard_sp
-        if not self._offboard_vel_only:
-            return sp
-        dt = max(0.0, t - self._offboard_t0)
-        b, v = self._offboard_base, sp.vel_mps
-        pos = (b[0] + v[0] * dt, b[1] + v[1] * dt, max(b[2] + v[2] * dt, -1.0))
-        return RefSample(pos, v, (0.0, 0.0, 0.0), sp.yaw_rad + sp.yaw_rate_radps * dt, sp.yaw_rate_radps, "offboard")
-
-    # ------------------------------------------------------------------ geofence (autopilot/geofence.py)
-    def refresh_fence(self) -> None:
-        """Build the active fence now (after an upload), so that a zone without home is reported at once."""
-        self.commander.geofence.zones(self.mission.fence)
-
-    def fence_violation(self, pos: Vec3) -> str:
-        """Why pos breaks the geofence (uploaded zones, GF_MAX_HOR_DIST, GF_MAX_VER_DIST), or ""."""
-        return self.commander.geofence.violation(self.mission.fence, pos)
-
-    # ------------------------------------------------------------------ what the MAVLink side reports
-    def gcs_heartbeat(self) -> None:
-        """A ground-station heartbeat arrived (the data-link-loss failsafe watches these, on sim time)."""
-        self.commander.gcs_heartbeat()
-
-    def offboard_setpoint_seen(self) -> None:
-        """An offboard setpoint of any kind arrived (restarts the commander's offboard-loss timer)."""
-        self.commander.offboard_seen()
-
-    def set_link_time_scale(self, scale: float) -> None:
-        """PX4 SITL scales its link-loss timeouts (data link, offboard, sticks) by the speed factor: pass the
-        vehicle's --speed."""
-        self.commander.link_time_scale = max(float(scale), 1e-6)
-
-    def update_battery(self, t_s: float, voltage_v: float, current_a: float) -> None:
-        """A power-module reading (the battery estimate and its failsafe are the commander's)."""
-        self.commander.battery.update(t_s, voltage_v, current_a)
-
-    @property
-    def battery(self):
-        return self.commander.battery
-
-    @property
-    def in_failsafe(self) -> bool:
-        return self.commander.in_failsafe
 
     def descend(self) -> None:
         """PX4's Descend: no position estimate, so level attitude and a slow descent on the baro height."""
