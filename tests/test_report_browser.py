@@ -28,15 +28,20 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-ne
 
 @pytest.fixture(scope="session")
 def chromium() -> str:
-    """Debian's chromium; installed with apt-get when missing (root, Debian); skipped only if that fails."""
+    """Debian's chromium; installed with apt-get when missing (root, Debian; package lists refreshed if the
+    first try fails). A browser that cannot be had fails the test: the report is only checked in a real one."""
     if not os.path.exists(CHROMIUM) and shutil.which("apt-get") and os.geteuid() == 0:
         env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-        try:
-            subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], env=env, capture_output=True, timeout=900)
-        except subprocess.TimeoutExpired:
-            pass
+        for cmd in (["apt-get", "install", "-y", "-q", "chromium"], ["apt-get", "update", "-q"],
+                    ["apt-get", "install", "-y", "-q", "chromium"]):
+            if os.path.exists(CHROMIUM):
+                break
+            try:
+                subprocess.run(cmd, env=env, capture_output=True, timeout=900)
+            except subprocess.TimeoutExpired:
+                pass
     if not os.path.exists(CHROMIUM):
-        pytest.skip(f"{CHROMIUM} is absent and `apt-get install -y chromium` did not install it")
+        pytest.fail(f"{CHROMIUM} is absent and `apt-get install -y chromium` did not install it")
     return CHROMIUM
 
 
