@@ -8,8 +8,8 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
-import tempfile
 import time
 from pathlib import Path
 
@@ -56,6 +56,20 @@ def report(tmp_path_factory) -> Path:
     rec.close({**meta, "wall_time_s": 0.5})
     analyze(log, str(d / "out"))
     return d / "out" / "index.html"
+
+
+def _stop_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the browser's whole process group, SIGKILL it after 10 s."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(timeout=10)
+            return
+        except subprocess.TimeoutExpired:
+            continue
 
 
 async def _inspect(browser_ws: str, url: str, timeout_s: float) -> dict:
@@ -109,28 +123,27 @@ async def _inspect(browser_ws: str, url: str, timeout_s: float) -> dict:
             task.cancel()
 
 
-def test_report_page_renders_with_every_image_and_no_console_error(chromium, report):
-    with tempfile.TemporaryDirectory() as profile:
-        proc = subprocess.Popen([chromium, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
-                                 "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        try:
-            browser_ws = None
-            end = time.monotonic() + 60
-            while browser_ws is None and time.monotonic() < end:
-                line = proc.stderr.readline()
-                if not line and proc.poll() is not None:
-                    break
-                m = re.search(r"DevTools listening on (ws://\S+)", line)
-                browser_ws = m.group(1) if m else None
-            assert browser_ws, "chromium did not start its DevTools endpoint"
-            result = asyncio.run(_inspect(browser_ws, report.as_uri(), 60.0))
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
+def test_report_page_renders_with_every_image_and_no_console_error(chromium, report, tmp_path):
+    # The profile lives in pytest's tmp_path (not a TemporaryDirectory removed on exit): chromium's helper
+    # processes may still write into it for a moment after the browser is stopped. The browser runs in its
+    # own process group so that stopping it stops its zygote and renderers too.
+    profile = tmp_path / "chromium-profile"
+    proc = subprocess.Popen([chromium, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
+                             "about:blank"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        browser_ws = None
+        end = time.monotonic() + 60
+        while browser_ws is None and time.monotonic() < end:
+            line = proc.stderr.readline()
+            if not line and proc.poll() is not None:
+                break
+            m = re.search(r"DevTools listening on (ws://\S+)", line)
+            browser_ws = m.group(1) if m else None
+        assert browser_ws, "chromium did not start its DevTools endpoint"
+        result = asyncio.run(_inspect(browser_ws, report.as_uri(), 60.0))
+    finally:
+        _stop_group(proc)
     pngs = sorted(p.name for p in report.parent.glob("*.png"))
     assert sorted(src for src, _, _ in result["images"]) == pngs and pngs
     assert all(done and width > 0 for _, done, width in result["images"]), result["images"]
