@@ -32,7 +32,8 @@ from pymavlink import mavutil  # noqa: E402
 from sitl.testing import vehicle  # noqa: E402
 
 MAVSDK_ATTEMPTS = 5  # MavlinkMissionTransferClient::retries: attempts per step (request/send), timeout 0.5 s
-ACK_COPIES = 4  # the vehicle's final MISSION_ACK and its repeats (sitl/mavlink/missions.py ACK_REPEAT_S)
+LAST_ITEM_RESENDS = MAVSDK_ATTEMPTS - 1  # MAVSDK's budget for the last item after its first send: the
+# re-sends the vehicle's probes (sitl/mavlink/missions.py ACK_PROBES) can draw on before it gives up
 HOME = (-2.2108, -80.9594, 2.0)
 
 
@@ -47,10 +48,16 @@ def download_ceiling(n: int, p_up: float, p_down: float) -> float:
     return (1.0 - step_fail(p_up, p_down)) ** (n + 1)
 
 
+def final_ack_fail(p_up: float, p_down: float) -> float:
+    """The final ACK lost and none of the vehicle's probes (request the last item -> the item again -> the ACK
+    again) completing within the last item's remaining budget (each probe that reaches MAVSDK spends one)."""
+    return p_down * (1.0 - (1.0 - p_up) * (1.0 - p_down)) ** LAST_ITEM_RESENDS
+
+
 def upload_ceiling(n: int, p_up: float, p_down: float) -> float:
     """COUNT -> first request (5 attempts), n items (5 sends each; the vehicle's own re-requests make a lost
-    request nearly free), the final ACK (ACK_COPIES copies): an upper bound to first order."""
-    return (1.0 - step_fail(p_up, p_down)) * (1.0 - p_up ** MAVSDK_ATTEMPTS) ** n * (1.0 - p_down ** ACK_COPIES)
+    request nearly free), the final ACK (final_ack_fail): an upper bound to first order."""
+    return (1.0 - step_fail(p_up, p_down)) * (1.0 - p_up ** MAVSDK_ATTEMPTS) ** n * (1.0 - final_ack_fail(p_up, p_down))
 
 
 def round_trip_ceiling(n: int, p_up: float, p_down: float) -> float:

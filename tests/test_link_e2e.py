@@ -121,11 +121,7 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
                 await p.set_param_float("MIS_TAKEOFF_ALT", alt)
                 assert await p.get_param_float("MIS_TAKEOFF_ALT") == alt
             await raw.upload_geofence(fence)
-            # the vehicle repeats its final ACK for up to 1.75 s (ACK_REPEAT_S) while the sender is silent; MAVSDK
-            # does not check an ACK's mission type, so a repeat that meets a next upload whose MISSION_COUNT was
-            # lost fails it (known limitation, docs/links.md): let the repeats end first
-            await asyncio.sleep(2.0)
-            await raw.upload_rally_points(rally)
+            await raw.upload_rally_points(rally)  # back to back: nothing of the fence transfer may land in it
 
     with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
                                                                          "reorder": 0.02},

@@ -1,7 +1,8 @@
 """The upload rules that make transfers survive loss (sitl/mavlink/missions.py, docs/links.md), against a
 pymavlink ground station that loses, duplicates and reorders on purpose: re-requests on the vehicle's own
 timer for as long as the sender stays, never advancing twice, a stale item walking the sender forward, and
-the final MISSION_ACK repeated (and re-sent for a duplicate of the last item)."""
+the final MISSION_ACK sent once and re-sent for a re-sent last item, which the vehicle asks for (never a blind
+repeat of the ACK, which could land in the sender's next transfer)."""
 
 from __future__ import annotations
 
@@ -74,15 +75,62 @@ def test_rerequests_while_the_sender_stays_then_duplicates_stale_items_and_the_f
     gcs.send(its[3])
     assert gcs.wait("MISSION_REQUEST_INT", 1.0, lambda m: m.seq == 4)
     gcs.send(its[4])
-    acks = [m for m in requests_until(gcs, 1.5) if m.get_type() == "MISSION_ACK"]
-    assert len(acks) == 4 and all(a.type == M.MAV_MISSION_ACCEPTED for a in acks)  # sent, then 3 repeats
-    gcs.send(its[4])  # the last item again: the sender missed the ACK
+    seen = requests_until(gcs, 1.5)  # we act as if the ACK was lost: the vehicle asks for the last item again
+    acks = [m for m in seen if m.get_type() == "MISSION_ACK"]
+    assert len(acks) == 1 and acks[0].type == M.MAV_MISSION_ACCEPTED and acks[0].mission_type == 0
+    probes = [m for m in seen if m.get_type() == "MISSION_REQUEST_INT"]
+    assert len(probes) >= 2 and {(m.seq, m.mission_type) for m in probes} == {(4, 0)}
+    gcs.send(its[4])  # the last item again (the answer of a sender that missed the ACK): the ACK again
     ack = gcs.wait("MISSION_ACK", 1.0)
     assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
     assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in its]  # never advanced twice
 
 
-def test_the_ack_repeats_stop_when_the_sender_moves_on(gcs):
+def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
+    """A fence upload, then at once a rally upload whose first MISSION_COUNT is lost: nothing the vehicle sends
+    for the fence may look like an answer in the rally transfer (MAVSDK takes any MISSION_ACK as the end of
+    its current upload, whatever its mission type, and a request for seq 0 as its first request)."""
+    fence = [M.MAVLink_mission_item_int_message(1, 1, s, 5, 5001, 0, 1, 4.0, 0.0, 0.0, 0.0, LAT0 + dx, LON0 + dy,
+                                                0.0, 1)
+             for s, (dx, dy) in enumerate([(-5000, -5000), (-5000, 5000), (5000, 5000), (5000, -5000)])]
+    rally = [M.MAVLink_mission_item_int_message(1, 1, s, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, LAT0 + 1000 * s, LON0,
+                                                20.0, 2) for s in range(3)]
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(fence), 1))
+    for s in range(len(fence)):
+        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 1)
+        gcs.send(fence[s])
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 1)
+    # the rally upload starts now; its MISSION_COUNT is lost. Wait as long as the vehicle's probes last
+    # (a client resends its count after 0.5 s; the silence here is longer than any client's)
+    seen = requests_until(gcs, 2.5)
+    assert [m for m in seen if m.get_type() == "MISSION_ACK"] == []
+    assert all(m.seq == len(fence) - 1 for m in seen)  # never seq 0: the rally upload's first request
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(rally), 2))  # the count again
+    for s in range(len(rally)):
+        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 2)
+        gcs.send(rally[s])
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 2)
+    for mt, n in ((1, len(fence)), (2, len(rally))):
+        gcs.send(M.MAVLink_mission_request_list_message(1, 1, mt))
+        c = gcs.wait("MISSION_COUNT", 2.0, lambda m, mt=mt: m.mission_type == mt)
+        assert c is not None and c.count == n
+
+
+def test_a_one_item_upload_gets_its_ack_once_and_again_for_the_item(gcs):
+    one = items(1)
+    gcs.send(M.MAVLink_mission_count_message(1, 1, 1, 0))
+    assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 0)
+    gcs.send(one[0])
+    seen = requests_until(gcs, 1.0)  # no probe: a request for seq 0 would be a next upload's first request
+    assert [m.get_type() for m in seen] == ["MISSION_ACK"]
+    gcs.send(one[0])
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
+
+
+def test_the_probes_stop_when_the_sender_moves_on(gcs):
     its = items(3)
     gcs.send(M.MAVLink_mission_count_message(1, 1, len(its), 0))
     for s in range(3):
@@ -90,5 +138,4 @@ def test_the_ack_repeats_stop_when_the_sender_moves_on(gcs):
         gcs.send(its[s])
     assert gcs.wait("MISSION_ACK", 1.0)
     gcs.send(M.MAVLink_mission_request_list_message(1, 1, 0))  # the sender moved on at once
-    acks = [m for m in requests_until(gcs, 1.5) if m.get_type() == "MISSION_ACK"]
-    assert acks == []
+    assert requests_until(gcs, 1.5) == []  # no ACK, no probe

@@ -12,9 +12,14 @@ asks for the item before it (a probe): the answer tells that the sender expects 
 request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends starts again); a MISSION_COUNT
 from the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again";
 later it is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late
-copy. Beyond PX4: the final MISSION_ACK is repeated (ACK_REPEAT_S) until the sender starts something else,
-because MAVSDK does not resend the last item when that ACK is lost (it would time out); like PX4 a duplicate
-of the last item is answered with the ACK again.
+copy. Like PX4 the final MISSION_ACK goes out once, and a re-sent last item is answered with it again. MAVSDK
+never re-sends the last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks
+for it: after the ACK it re-requests the last item (ACK_PROBES times, on the retry timer) until the sender sends
+anything else. A sender still waiting for the ACK answers with the item, and gets the ACK again; a sender that
+has the ACK ignores the request, even in a next transfer whose MISSION_COUNT was lost (MAVSDK ignores a request
+beyond the item it expects: seq count - 1 >= 1 while it waits for its first request). A blind repeat of the
+ACK would instead end such a next transfer (MAVSDK does not check an ACK's mission type). A one-item upload
+has no such safe request (seq 0 is a new transfer's first request), so it gets the ACK once, as from PX4.
 The received items are validated (autopilot.mission.model.validate_items) and replace the stored set only when
 the transfer is complete and valid; anything else leaves the good mission in place. Items are stored exactly
 as received (NaNs included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
@@ -45,7 +50,7 @@ RETRY_S = 0.25  # wall time before re-requesting an item (PX4 MAVLINK_MISSION_RE
 RETRY_MAX_S = 0.45  # never slower than this: MAVSDK counts a retry per 0.5 s without a request
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
 COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
-ACK_REPEAT_S = (0.25, 0.5, 1.0)  # the final ACK again, this long after the first, unless the sender moved on
+ACK_PROBES = 8  # re-requests of the last item after the final ACK (every retry_s), unless the sender moved on
 MAX_ITEMS = 10000
 TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
 TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "geofence", MISSION_TYPE_RALLY: "rally points"}
@@ -101,7 +106,8 @@ def error_code(message: str) -> int:
 
 @dataclass
 class Finished:
-    """The last upload's final ACK, repeated until the sender moves on (ACK_REPEAT_S)."""
+    """The last upload's final ACK: re-sent for a re-sent last item, which the vehicle asks for ACK_PROBES times
+    (see the module docstring) until the sender moves on."""
 
     link: object
     sysid: int
@@ -109,8 +115,8 @@ class Finished:
     mission_type: int
     count: int
     result: int
-    wall: float
-    repeats: int = 0
+    wall: float  # the last ACK or probe sent
+    probes: int = 0
 
 
 class MissionService:
@@ -213,10 +219,11 @@ class MissionService:
                 and fin.compid == msg.get_srcComponent():
             if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.seq) == fin.count - 1 \
                     and int(msg.mission_type) == fin.mission_type and self.upload is None:
+                fin.wall = self.s.wall()
                 self._send_final_ack(fin)  # the last item again: our ACK was lost (PX4 does the same)
                 return
             if t != "MISSION_ACK":
-                self.finished = None  # the sender has moved on: no more repeats
+                self.finished = None  # the sender has moved on: no more probes
         if t == "MISSION_COUNT":
             self._count(link, msg)
         elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -408,9 +415,13 @@ class MissionService:
             else:
                 self._request_next(now, first=False)
         fin = self.finished
-        if fin is not None and fin.repeats < len(ACK_REPEAT_S) and now - fin.wall >= ACK_REPEAT_S[fin.repeats]:
-            fin.repeats += 1
-            self._send_final_ack(fin)
+        if fin is not None and fin.count >= 2 and fin.probes < ACK_PROBES and now - fin.wall >= self.retry_s():
+            # did the sender get the ACK? A sender still waiting answers with the last item (and gets the ACK
+            # again); any other state of any sender ignores a request for item count - 1 >= 1
+            fin.probes += 1
+            fin.wall = now
+            self.s.send(fin.link, M.MAVLink_mission_request_int_message(fin.sysid, fin.compid, fin.count - 1,
+                                                                       fin.mission_type))
         if self._pending_reached:
             for seq in self._pending_reached:
                 self.s.send_all(M.MAVLink_mission_item_reached_message(seq))
