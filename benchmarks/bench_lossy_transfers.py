@@ -1,7 +1,7 @@
 """MAVSDK mission round trips through a bad radio, against the ceiling MAVSDK's retry budget allows.
 
     .venv/bin/python benchmarks/bench_lossy_transfers.py --trips 100 --loss 0.1 [--loss 0.2 ...]
-        [--duplicate 0.02] [--reorder 0.02] [--latency-ms 0] [--seed 1] [--json OUT.json]
+        [--duplicate 0.02] [--reorder 0.02] [--latency-ms 0] [--seed 1] [--uploads-only] [--json OUT.json]
 
 Per loss rate (`make bench`: the default, 20 trips at 10 %): one `sitl run` (sitl.testing.vehicle) with the
 faults on its MAVSDK link in both directions
@@ -9,6 +9,7 @@ faults on its MAVSDK link in both directions
 MissionRaw upload, MissionRaw download, exact comparison, no user retry. After every trip the stored mission is
 read over the clean link: it must be the one just uploaded (success) or the one before (failure), whole.
 Prints successes, the ceiling (docs/links.md), mean time per round trip, and never-partial violations.
+`--uploads-only`: the trips are uploads alone, against the upload ceiling.
 """
 
 from __future__ import annotations
@@ -118,7 +119,8 @@ class CleanLink:
         self.conn.close()
 
 
-async def trips(url: str, clean: CleanLink, n_trips: int, seed: int, timeout_s: float = 120.0) -> list[dict]:
+async def trips(url: str, clean: CleanLink, n_trips: int, seed: int, timeout_s: float = 120.0,
+                uploads_only: bool = False) -> list[dict]:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync, MissionRawError
 
@@ -140,10 +142,13 @@ async def trips(url: str, clean: CleanLink, n_trips: int, seed: int, timeout_s: 
             try:
                 await asyncio.wait_for(raw.upload_mission(items), timeout_s)
                 stage = "download"
-                got = await asyncio.wait_for(raw.download_mission(), timeout_s)
-                stage = "compare"
-                ok = [raw_key(it) for it in got] == want
-                err = "" if ok else "download differs"
+                if uploads_only:
+                    ok = True
+                else:
+                    got = await asyncio.wait_for(raw.download_mission(), timeout_s)
+                    stage = "compare"
+                    ok = [raw_key(it) for it in got] == want
+                    err = "" if ok else "download differs"
             except (MissionRawError, asyncio.TimeoutError) as exc:
                 ok, err = False, f"{stage}: {str(exc).split(';')[0]}"
             dt = time.monotonic() - t0
@@ -157,7 +162,8 @@ async def trips(url: str, clean: CleanLink, n_trips: int, seed: int, timeout_s: 
     return results
 
 
-def run_loss(loss: float, n_trips: int, seed: int, duplicate: float, reorder: float, latency_ms: float) -> dict:
+def run_loss(loss: float, n_trips: int, seed: int, duplicate: float, reorder: float, latency_ms: float,
+             uploads_only: bool = False) -> dict:
     faults = {"loss": loss, "duplicate": duplicate, "reorder": reorder}
     if latency_ms:
         faults["latency_ms"] = latency_ms
@@ -165,14 +171,16 @@ def run_loss(loss: float, n_trips: int, seed: int, duplicate: float, reorder: fl
                  link_faults_on="mavsdk", startup_timeout_s=60) as v:
         clean = CleanLink(v.pymavlink_url)
         try:
-            res = asyncio.run(trips(v.mavsdk_url, clean, n_trips, seed))
+            res = asyncio.run(trips(v.mavsdk_url, clean, n_trips, seed, uploads_only=uploads_only))
         finally:
             clean.close()
-    ceil = sum(round_trip_ceiling(r["items"], loss, loss) for r in res) / len(res)
+    model = upload_ceiling if uploads_only else round_trip_ceiling
+    ceil = sum(model(r["items"], loss, loss) for r in res) / len(res)
     dl = sum(download_ceiling(r["items"], loss, loss) for r in res) / len(res)
     ok = sum(r["ok"] for r in res)
     times = [r["time_s"] for r in res if r["ok"]]
     return {"loss": loss, "duplicate": duplicate, "reorder": reorder, "latency_ms": latency_ms, "seed": seed,
+            "uploads_only": uploads_only, "upload_failures": sum(r["error"].startswith("upload") for r in res),
             "trips": len(res), "succeeded": ok, "success_rate": ok / len(res), "ceiling": ceil,
             "download_ceiling": dl, "never_partial": all(r["stored_whole"] for r in res),
             "mean_time_s": sum(times) / len(times) if times else math.nan,
@@ -187,14 +195,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reorder", type=float, default=0.02)
     ap.add_argument("--latency-ms", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--uploads-only", action="store_true",
+                    help="upload only (the stored mission is still read over the clean link); ceiling: upload's")
     ap.add_argument("--json", metavar="OUT.json")
     args = ap.parse_args(argv)
     rows = []
     for loss in args.loss or [0.1]:
-        r = run_loss(loss, args.trips, args.seed, args.duplicate, args.reorder, args.latency_ms)
+        r = run_loss(loss, args.trips, args.seed, args.duplicate, args.reorder, args.latency_ms, args.uploads_only)
         rows.append(r)
+        what = "uploads" if args.uploads_only else "round trips"
         print(f"loss {loss:.0%} each way, dup {args.duplicate:.0%}, reorder {args.reorder:.0%}: "
-              f"{r['succeeded']}/{r['trips']} round trips ({r['success_rate']:.1%}), ceiling {r['ceiling']:.1%} "
+              f"{r['succeeded']}/{r['trips']} {what} ({r['success_rate']:.1%}; {r['upload_failures']} uploads "
+              f"failed), ceiling {r['ceiling']:.1%} "
               f"(download alone {r['download_ceiling']:.1%}), mean {r['mean_time_s']:.2f} s per successful trip, "
               f"stored mission never partial: {r['never_partial']}; errors: {r['errors']}", flush=True)
     if args.json:

@@ -7,10 +7,12 @@
 
 The vehicle gets two MAVLink links to free loopback UDP ports (`--mavlink udpout:127.0.0.1:PORT` twice): one
 for a MAVSDK client (`.mavsdk_url`, `udpin://127.0.0.1:PORT`) and one for a pymavlink client
-(`.pymavlink_url`, `udpin:127.0.0.1:PORT`), because only one client can listen on a port. The context is
-entered once the vehicle's first HEARTBEAT (MAVLink 2, sysid 1, compid 1) has arrived on the pymavlink port
-(read with a plain socket that is closed again before your client binds it). On exit the vehicle gets
-SIGINT (it finishes its log), then SIGTERM and SIGKILL if it does not stop in time.
+(`.pymavlink_url`, `udpin:127.0.0.1:PORT`), because only one client can listen on a port. The ports are
+picked below the kernel's ephemeral range, so no process's unbound socket (the vehicle's own udpout sockets,
+a MAVSDK, another test's vehicle) can be given one of them by the kernel, and they stay bound by this module
+until the vehicle's first HEARTBEAT (MAVLink 2, sysid 1, compid 1) has arrived on both; they are closed again
+just before the context is entered, for your clients to bind. On exit the vehicle gets SIGINT (it finishes
+its log), then SIGTERM and SIGKILL if it does not stop in time.
 
 A bad radio between your code and the vehicle: `link_faults={"loss": 0.1, "latency_ms": 80, "jitter_ms": 30,
 "duplicate": 0.02, "reorder": 0.02, "bandwidth_bps": 57600, "outage_s": 3, "outage_every_s": 60,
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import random
 import shutil
 import signal
 import socket
@@ -81,14 +84,43 @@ class SitlVehicle:
         return _stop(self.process, timeout_s)
 
 
-def free_udp_ports(n: int) -> list[int]:
-    """n distinct loopback UDP ports that were free a moment ago."""
+def _port_range() -> tuple[int, int]:
+    """Ports to pick from: below Linux's ephemeral range (ip_local_port_range), where the kernel never puts an
+    unbound socket; the ephemeral range itself where that cannot be read."""
+    try:
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return 0, 0
+    return (max(1024, low - 12000), low - 1) if low > 3072 else (0, 0)
+
+
+def reserve_udp_ports(n: int) -> list[socket.socket]:
+    """n loopback UDP sockets bound to distinct free ports (see _port_range), held until closed."""
+    lo, hi = _port_range()
+    rng = random.Random()
     socks: list[socket.socket] = []
     try:
-        for _ in range(n):
+        tries = 0
+        while len(socks) < n:
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
+            tries += 1
+            try:
+                s.bind(("127.0.0.1", rng.randint(lo, hi) if hi and tries < 200 else 0))
+            except OSError:
+                s.close()  # taken: another one
+                continue
             socks.append(s)
+        return socks
+    except BaseException:
+        for s in socks:
+            s.close()
+        raise
+
+
+def free_udp_ports(n: int) -> list[int]:
+    """n distinct loopback UDP ports that were free a moment ago (below the ephemeral range where possible)."""
+    socks = reserve_udp_ports(n)
+    try:
         return [s.getsockname()[1] for s in socks]
     finally:
         for s in socks:
@@ -110,15 +142,18 @@ def is_heartbeat(datagram: bytes, sysid: int = 1, compid: int = 1) -> bool:
     return False
 
 
-def _wait_heartbeat(port: int, proc: subprocess.Popen, timeout_s: float) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        s.settimeout(0.2)
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            if proc.poll() is not None:
-                return False
+def _wait_heartbeats(socks: Sequence[socket.socket], proc: subprocess.Popen, timeout_s: float) -> str | None:
+    """Read the bound sockets until each has had a vehicle HEARTBEAT; None when they have, else what was seen
+    (for the start-up error: whether the vehicle sent anything at all, on which port)."""
+    t0 = time.monotonic()
+    seen = {s.getsockname()[1]: [0, 0.0] for s in socks}  # port -> datagrams, time of its first heartbeat
+    for s in socks:
+        s.settimeout(0.1)
+    while time.monotonic() - t0 < timeout_s:
+        if proc.poll() is not None:
+            break
+        for s in socks:
+            port = s.getsockname()[1]
             try:
                 data, _ = s.recvfrom(65535)
             except TimeoutError:
@@ -126,11 +161,13 @@ def _wait_heartbeat(port: int, proc: subprocess.Popen, timeout_s: float) -> bool
             except OSError:
                 time.sleep(0.05)
                 continue
-            if is_heartbeat(data):
-                return True
-        return False
-    finally:
-        s.close()
+            seen[port][0] += 1
+            if not seen[port][1] and is_heartbeat(data):
+                seen[port][1] = time.monotonic() - t0
+        if all(v[1] for v in seen.values()):
+            return None
+    return "; ".join(f"port {p}: {n} datagrams, " + (f"first heartbeat after {t:.1f} s" if t else "no heartbeat")
+                     for p, (n, t) in seen.items()) + f"; waited {time.monotonic() - t0:.1f} s"
 
 
 def _stop(proc: subprocess.Popen, timeout_s: float) -> int:
@@ -214,7 +251,8 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
     if log_path is None:  # the vehicle always logs: keep its log out of the caller's folder, and delete it after
         tmp_log_dir = tempfile.mkdtemp(prefix="sitl-run-log-")
         log_path = Path(tmp_log_dir) / "flight.mcap"
-    mavsdk_port, pymavlink_port = free_udp_ports(2)
+    held = reserve_udp_ports(2)  # bound until the vehicle's heartbeats arrive on them
+    mavsdk_port, pymavlink_port = (h.getsockname()[1] for h in held)
     links = [f"udpout:127.0.0.1:{mavsdk_port}", f"udpout:127.0.0.1:{pymavlink_port}"]
     on = {"both": (), "mavsdk": (mavsdk_port,), "pymavlink": (pymavlink_port,)}.get(link_faults_on)
     if on is None:
@@ -226,17 +264,27 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
     out_fd, out_name = tempfile.mkstemp(prefix="sitl-run-", suffix=".out")
     out_path = Path(out_name)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    with os.fdopen(out_fd, "wb") as out:
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, env=env,
-                                cwd=cwd, start_new_session=True)
+    try:
+        with os.fdopen(out_fd, "wb") as out:
+            proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, env=env,
+                                    cwd=cwd, start_new_session=True)
+    except BaseException:
+        for h in held:
+            h.close()
+        raise
     v = SitlVehicle(proc, mavsdk_port, pymavlink_port, Path(log_path) if log_path is not None else None,
                     out_path, cmd)
     try:
-        if not _wait_heartbeat(pymavlink_port, proc, startup_timeout_s):
+        try:
+            missing = _wait_heartbeats(held, proc, startup_timeout_s)
+        finally:
+            for h in held:
+                h.close()
+        if missing is not None:
             code = proc.poll()
             what = f"exited with code {code}" if code is not None else \
-                f"sent no heartbeat within {startup_timeout_s:g} s"
-            raise VehicleStartError(f"sitl run {what}: {' '.join(cmd)}\n{_tail(out_path)}")
+                f"sent no heartbeat on both links within {startup_timeout_s:g} s"
+            raise VehicleStartError(f"sitl run {what} ({missing}): {' '.join(cmd)}\n{_tail(out_path, 40)}")
         yield v
     finally:
         _stop(proc, stop_timeout_s)

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import socket
 import sys
+from pathlib import Path
 
 import pytest
 
-from sitl.testing import VehicleStartError, free_udp_ports, is_heartbeat, sitl_run_command, vehicle
+from sitl.testing import VehicleStartError, _port_range, free_udp_ports, is_heartbeat, sitl_run_command, vehicle
 
 
 def _frame(msgid: int, sysid: int = 1, compid: int = 1, payload: bytes = b"\x00" * 9, signed: bool = False) -> bytes:
@@ -31,6 +32,10 @@ def test_free_ports_are_distinct_and_bindable():
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.bind(("127.0.0.1", p))
         s.close()
+    lo, hi = _port_range()
+    if hi:  # Linux: below the ephemeral range, where the kernel never gives a port to an unbound socket
+        low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+        assert all(lo <= p <= hi < low for p in ports)
 
 
 def test_command_line():

@@ -55,4 +55,7 @@ def test_scripted_flight(sitl_vehicle, tmp_path, k):
     r = subprocess.run([sys.executable, "-m", "gcs_scripts.cli", "fly", str(p), "--url", sitl_vehicle.mavsdk_url,
                         "--timeout", "150", "-q", "--land-tolerance", str(LAND_TOLERANCE_M)],
                        capture_output=True, text=True, timeout=240, cwd=ROOT)
+    if r.returncode != 0:  # the whole story in the report (benchmarks/flakiness.py keeps it)
+        print(f"--- gcs fly exit {r.returncode}\n--- its stdout\n{r.stdout}\n--- its stderr\n{r.stderr}\n"
+              f"--- the vehicle's output\n{sitl_vehicle.output()}")
     assert r.returncode == 0, (r.returncode, r.stderr[-1500:], sitl_vehicle.output()[-1500:])
