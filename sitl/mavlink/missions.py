@@ -1,33 +1,32 @@
 """The mission microservice for the three mission types (0 mission, 1 geofence, 2 rally points).
 
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT for seq 0..n-1 -> MISSION_ITEM_INT -> MISSION_ACK with the
-mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requests the item it needs on its
-own wall-clock timeout (RETRY_S, longer when the measured round trip is: MAVSDK never resends an item by
-itself) for as long as the sender is heard, and gives the transfer up after PROTOCOL_TIMEOUT_S of silence from
-it. It advances only on the item it asked for: duplicates, late and reordered items are ignored (no extra
-request either: each one would spend the client's retry budget), except an item older than the last one
-stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores requests beyond
-the one it expects, so the vehicle asks for the item after the stale one. Every second re-request of an item
-asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
-request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends starts again); a MISSION_COUNT
-from the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again";
-later it is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late
-copy. Like PX4 the final MISSION_ACK goes out once, and a re-sent last item is answered with it again. MAVSDK
-never re-sends the last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks
-for it: after the ACK it re-requests the last item (ACK_PROBES times, on the retry timer) until the sender sends
-anything else. A sender still waiting for the ACK answers with the item, and gets the ACK again; a sender that
-has the ACK ignores the request, even in a next transfer whose MISSION_COUNT was lost (MAVSDK ignores a request
-beyond the item it expects: seq count - 1 >= 1 while it waits for its first request). A blind repeat of the
-ACK would instead end such a next transfer (MAVSDK does not check an ACK's mission type). A one-item upload
-has no such safe request (seq 0 is a new transfer's first request), so it gets the ACK once, as from PX4.
-The received items are validated (autopilot.mission.model.validate_items) and replace the stored set only when
-the transfer is complete and valid; anything else leaves the good mission in place. Items are stored exactly
-as received (NaNs included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
+mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requests the item it needs on its own
+wall-clock timeout (RETRY_S: 0.1 s where PX4 waits 0.25 s, see there; longer when the measured round trip is:
+MAVSDK never resends an item by itself) for as long as the sender is heard, and gives the transfer up after
+PROTOCOL_TIMEOUT_S of silence from it. It advances only on the item it asked for: duplicates, late and reordered
+items are ignored (no extra request either: each one would spend the client's retry budget), except an item older
+than the last one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores
+requests beyond the one it expects, so the vehicle asks for the item after the stale one. Every second re-request
+of an item asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
+request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends starts again); a MISSION_COUNT from
+the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it
+is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late copy. Like PX4
+the final MISSION_ACK goes out once, and a re-sent last item is answered with it again. MAVSDK never re-sends the
+last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks for it: after the ACK it
+re-requests the last item (ACK_PROBES times, on the retry timer) until the sender sends anything else. A sender
+still waiting for the ACK answers with the item, and gets the ACK again; a sender that has the ACK ignores the
+request, even in a next transfer whose MISSION_COUNT was lost (MAVSDK ignores a request beyond the item it expects:
+seq count - 1 >= 1 while it waits for its first request). A blind repeat of the ACK would instead end such a next
+transfer (MAVSDK does not check an ACK's mission type). A one-item upload has no such safe request (seq 0 is a new
+transfer's first request), so it gets the ACK once, as from PX4. The received items are validated
+(autopilot.mission.model.validate_items) and replace the stored set only when the transfer is complete and valid;
+anything else leaves the good mission in place. Items are stored exactly as received (NaNs included); degE7 <->
+degrees goes through sitl.mavlink.frames, so a download is bit exact.
 
-Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT per item (the
-ground station drives it and retries). MISSION_CLEAR_ALL and MISSION_SET_CURRENT are answered; progress is
-MISSION_CURRENT (seq, total, mission_state) and one MISSION_ITEM_REACHED per reached item.
-"""
+Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT per item (the ground
+station drives it and retries). MISSION_CLEAR_ALL and MISSION_SET_CURRENT are answered; progress is MISSION_CURRENT
+(seq, total, mission_state) and one MISSION_ITEM_REACHED per reached item."""
 
 from __future__ import annotations
 
@@ -46,8 +45,12 @@ from sitl.mavlink import frames
 from sitl.mavlink.links import mavlink
 
 M = mavlink
-RETRY_S = 0.25  # wall time before re-requesting an item (PX4 MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT)
-RETRY_MAX_S = 0.45  # never slower than this: MAVSDK counts a retry per 0.5 s without a request
+# wall time before re-requesting an item. PX4 waits 0.25 s (MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT, checked on its
+# loop, so a little more); MAVSDK counts one of an item's 5 attempts for every 0.5 s without a request, so at
+# 0.25 s and more a single lost request costs it an attempt (at 30 % loss each way: 40-item uploads 6 of 20,
+# docs/links.md). At 0.1 s two requests in a row may be lost before it counts one.
+RETRY_S = 0.1
+RETRY_MAX_S = 0.24  # the cap of the round-trip-based timer: two re-requests inside MAVSDK's 0.5 s
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
 COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
 ACK_PROBES = 8  # re-requests of the last item after the final ACK (every retry_s), unless the sender moved on
@@ -436,3 +439,4 @@ class MissionService:
         if self._current_dirty:
             self._current_dirty = False
             self.s.send_all(self.mission_current_msg())
+
