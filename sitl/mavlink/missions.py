@@ -50,7 +50,8 @@ M = mavlink
 # 0.25 s and more a single lost request costs it an attempt (at 30 % loss each way: 40-item uploads 6 of 20,
 # docs/links.md). At 0.1 s two requests in a row may be lost before it counts one.
 RETRY_S = 0.1
-RETRY_MAX_S = 0.24  # the cap of the round-trip-based timer: two re-requests inside MAVSDK's 0.5 s
+RETRY_MAX_S = 0.24  # the cap of the round-trip-based timer (two re-requests inside MAVSDK's 0.5 s); the timer of
+# item 0 and of the ACK probes, which have no probe between them (see tick)
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
 COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
 ACK_PROBES = 8  # re-requests of the last item after the final ACK (every retry_s), unless the sender moved on
@@ -404,7 +405,9 @@ class MissionService:
                                                               up.mission_type))
             self.s.statustext("warning", f"{TYPE_NAMES[up.mission_type]} upload timed out at item "
                                          f"{up.next_seq}; kept the previous one")
-        elif up is not None and now - up.last_request_wall >= self.retry_s():
+        elif up is not None and now - up.last_request_wall >= (self.retry_s() if up.next_seq > 0 else RETRY_MAX_S):
+            # item 0 (and the ACK probes below) on the slow timer: without a probe between them, re-requests that
+            # pile up while the client is stalled (a loaded machine) reach it in a burst, each one an attempt
             if up.retries % 2 == 1 and up.next_seq > 0:
                 # every second re-request asks for the item before: MAVSDK counts its sends of one item against
                 # 5 and ignores requests beyond the one it expects; answering next_seq - 1 puts it back to
@@ -418,7 +421,7 @@ class MissionService:
             else:
                 self._request_next(now, first=False)
         fin = self.finished
-        if fin is not None and fin.count >= 2 and fin.probes < ACK_PROBES and now - fin.wall >= self.retry_s():
+        if fin is not None and fin.count >= 2 and fin.probes < ACK_PROBES and now - fin.wall >= RETRY_MAX_S:
             # did the sender get the ACK? A sender still waiting answers with the last item (and gets the ACK
             # again); any other state of any sender ignores a request for item count - 1 >= 1
             fin.probes += 1
