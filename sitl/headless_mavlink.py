@@ -53,6 +53,7 @@ class HeadlessTelemetry:
     def __init__(self, sim, recorder) -> None:
         self.sim = sim
         self.battery = sim.battery
+        self.recorder = recorder
         link = NullLink()
         self.server = MavlinkServer(sim, [link], self.battery, recorder, 1.0, clock=lambda: sim.t_s)
         sim.autopilot.set_alignment_time(0.0)  # headless flights start at t = 0, as the paper's do
@@ -62,6 +63,6 @@ class HeadlessTelemetry:
 
     def tick(self) -> None:
         t = self.sim.t_s
-        if t >= self.next_t:
+        if t >= self.next_t and getattr(self.recorder, "wants_data", True):  # False: live view, nobody watches
             self.server.tick(t)
             self.next_t = t + 0.1

@@ -1,6 +1,7 @@
 """`sitl run --foxglove`: Foxglove WebSocket clients (tests/foxglove_client.py, the `websockets` package) watch a
 mission that MAVSDK (`gcs fly`) flies: advertised channels with the log's schemas, then 5 s of sim time of
-poses, scene and wind, decoded, at the log's rates and in sim-time order; a client joining late gets the same."""
+poses, scene and wind, decoded, at the log's rates and in sim-time order; a client joining late gets the same.
+Without a log file, samples are handed on only while a client watches."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import json
 import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +20,8 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import descriptor_pb2
 
 from logformat.schema import LIVE_TOPICS, PROTO_TOPICS, SAMPLE_TOPICS
+from sitl.log_tools import synthetic_samples
+from sitl.recorder import McapRecorder
 from sitl.testing import vehicle
 
 pytest.importorskip("websockets", reason="the test client needs the websockets package (pip install -e '.[dev]')")
@@ -26,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PLAN = ROOT / "missions" / "ecuador_manta_closed.plan"  # has a geofence polygon and a rally point
 TOPICS = ["/truth/pose", "/scene", "/wind", "/reference/setpoint"]
 WINDOW_NS = 5_000_000_000
+every_scene = LIVE_TOPICS[0].every
 
 
 def _free_tcp_port() -> int:
@@ -121,3 +127,50 @@ def test_the_late_client_joined_later_and_got_the_same_channels(sessions):
     assert set(late.channels) >= {t.topic for t in (*SAMPLE_TOPICS, *PROTO_TOPICS, *LIVE_TOPICS)}
     assert {k: (v["schemaName"], v["encoding"]) for k, v in first.channels.items() if k in late.channels} == \
         {k: (v["schemaName"], v["encoding"]) for k, v in late.channels.items() if k in first.channels}
+
+
+def _wait_for(cond, timeout_s: float = 20.0) -> bool:
+    end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+@pytest.mark.parametrize("writer", ["process", "direct"])
+def test_without_a_file_samples_flow_only_while_a_client_watches(writer):
+    """`sitl fly --foxglove` without --log: no client, no samples handed on (only 10 Hz track points); a client
+    gets every pose from its subscription on, at the log's rate and times, and the whole flown track."""
+    epoch_ns = 1_700_000_000_000_000_000
+    samples = list(synthetic_samples(6.0, seed=1))
+    port = _free_tcp_port()
+    rec = McapRecorder(None, {"mission": "live"}, (-2.2, -80.9, 10.0), epoch_ns, writer=writer)
+    last_ns = epoch_ns + round(samples[-1].t_s * 1e9)
+    got: dict = {}
+    try:
+        rec.start_live("127.0.0.1", port)
+        for s in samples[:200]:
+            rec.on_sample(s)
+        assert not rec.wants_data
+        client = threading.Thread(target=lambda: got.update(session=collect(
+            f"ws://127.0.0.1:{port}", ["/truth/pose", "/scene"], lambda se: se.messages[-1][1] >= last_ns,
+            timeout_s=60)), daemon=True)
+        client.start()
+        assert _wait_for(lambda: rec.wants_data), "the subscription did not reach the flight process"
+        for s in samples[200:]:
+            rec.on_sample(s)
+        rec.flush()
+        client.join(timeout=60)
+        assert _wait_for(lambda: not rec.wants_data), "the client left, yet samples still flow"
+    finally:
+        rec.close()
+    msgs = got["session"].messages
+    poses = [ts for topic, ts, _ in msgs if topic == "/truth/pose"]
+    assert poses[0] >= epoch_ns + round(samples[200].t_s * 1e9)  # nothing was handed on before it came
+    assert poses[-1] == last_ns and all(b - a == 10_000_000 for a, b in zip(poses[:-1], poses[1:], strict=True))
+    scenes = [(ts, SceneUpdate.FromString(d)) for topic, ts, d in msgs if topic == "/scene"]
+    assert scenes and all(round((ts - epoch_ns) / 1e7) % every_scene == 0 for ts, _ in scenes)
+    track = next(e for e in scenes[-1][1].entities if e.id == "flown_track").lines[0].points
+    assert (track[0].x, track[0].y, track[0].z) == tuple(samples[0].pos_m)  # from before the client came
+    assert len(track) == len(samples) // every_scene

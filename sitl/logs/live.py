@@ -5,15 +5,21 @@ topics, schemas, bytes and log times) plus the 3D scene on /scene (foxglove.Scen
 the vehicle, the planned path, the flown track, the reference point, wind and drag arrows, the geofence and
 the rally points. It broadcasts the sim time (Time capability). It runs in the log writer process, so the
 flight loop pays only for handing the samples over; the scene is built only while a client subscribes to it.
+
+It knows whether any client subscribes to anything (``wanted``, kept by a ServerListener) and reports each
+change to ``on_wanted(bool)``: without a log file the flight process then sends samples only while a client
+watches (sitl.logs.process), and the flown track from 10 Hz points (``add_track``) in between.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import foxglove
-from foxglove.websocket import Capability
+from foxglove.websocket import Capability, ChannelView, Client, ServerListener
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
 from logformat.schema import LIVE_TOPICS, WORLD_FRAME
@@ -49,18 +55,67 @@ def _arrow_quat(v: tuple) -> tuple[float, float, float, float]:
     return cp * cy, -sp * sy, sp * cy, cp * sy
 
 
-class LiveServer:
-    """An extra sink of DirectMcapRecorder serving its Context. ``geometry``: see sitl.logs.scene."""
+class _Subscriptions(ServerListener):
+    """The (client, channel) subscriptions; ``on_change(bool)`` when the first one starts or the last one ends
+    (the SDK calls on_unsubscribe for every subscription of a client that disconnects)."""
 
-    def __init__(self, rec: Any, host: str, port: int, geometry: dict | None = None) -> None:
+    def __init__(self, on_change: Callable[[bool], None]) -> None:
+        self.active: set[tuple[int, int]] = set()
+        self.on_change = on_change
+
+    def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+        was = bool(self.active)
+        self.active.add((client.id, channel.id))
+        if not was:
+            self.on_change(True)
+
+    def on_unsubscribe(self, client: Client, channel: ChannelView) -> None:
+        was = bool(self.active)
+        self.active.discard((client.id, channel.id))
+        if was and not self.active:
+            self.on_change(False)
+
+
+class LiveServer:
+    """An extra sink of DirectMcapRecorder serving its Context. ``geometry``: see sitl.logs.scene.
+    ``on_wanted(bool)``: called (on a server thread) when the first subscription starts / the last one ends.
+
+    Every /scene message holds every entity (a client joining late sees the whole scene at once). The static
+    ones (planned path, geofence, rally points) are built when they change and the flown track grows by one
+    point per scene, so a scene costs the same Python work however long the flight (the copies are C)."""
+
+    def __init__(self, rec: Any, host: str, port: int, geometry: dict | None = None,
+                 on_wanted: Callable[[bool], None] | None = None) -> None:
+        self.wanted = False
+        self._on_wanted = on_wanted
         self.server = foxglove.start_server(name="coastal-sitl", host=host, port=port, context=rec.context,
-                                            capabilities=[Capability.Time])
+                                            capabilities=[Capability.Time],
+                                            server_listener=_Subscriptions(self._set_wanted))
         self.port = self.server.port
         self._scene = rec.channel(SCENE.topic, "protobuf", SCENE.schema_name, file_descriptor_set(SceneUpdate))
-        self.geometry: dict = dict(geometry or {})
-        self.path: list[tuple[float, float, float]] = []
-        self.track: list[tuple[float, float, float]] = []
         self._n = 0
+        self.track_points = 0
+        self._track = _entity("flown_track")
+        self._track_line = _new_line(self._track, "track")
+        self._path = _entity("planned_path")
+        self._fence, self._rally = _entity("geofence"), _entity("rally_points")
+        self.on_geometry(geometry or {})
+
+    def _set_wanted(self, wanted: bool) -> None:
+        self.wanted = wanted
+        if self._on_wanted is not None:
+            self._on_wanted(wanted)
+
+    def set_sample_index(self, n: int) -> None:
+        """The index of the next sample (samples were left out while nobody watched)."""
+        self._n = int(n)
+
+    def add_track(self, pos: tuple) -> None:
+        """A point of the flown track (one per SCENE.every samples; also while no sample is sent)."""
+        if self.track_points < TRACK_MAX:
+            self.track_points += 1
+            p = self._track_line.points.add()
+            p.x, p.y, p.z = pos
 
     # --------------------------------------------------------------------------------------- sink API
     def on_sample(self, s: Any, t_ns: int) -> None:
@@ -68,17 +123,31 @@ class LiveServer:
         self._n = n + 1
         if n % SCENE.every:
             return
-        if len(self.track) < TRACK_MAX:
-            self.track.append(tuple(s.pos_m))
+        self.add_track(s.pos_m)
+        if not self.wanted:
+            return
         self.server.broadcast_time(t_ns)
         if self._scene.has_sinks():
             self._scene.log(self.scene(s, t_ns).SerializeToString(), log_time=t_ns)
 
     def on_path(self, poses: list) -> None:
-        self.path = [(float(p[0]), float(p[1]), float(p[2])) for p in poses]
+        self._path.ClearField("lines")
+        _line(self._path, [(float(p[0]), float(p[1]), float(p[2])) for p in poses], "path")
 
     def on_geometry(self, geometry: dict) -> None:
-        self.geometry = dict(geometry)
+        self._fence.ClearField("lines")
+        for ring in geometry.get("fence_polygons", []):
+            _line(self._fence, [*ring, ring[0]] if ring else [], "fence")
+        for cx, cy, r in geometry.get("fence_circles", []):
+            _line(self._fence, [(cx + r * math.cos(k * math.pi / 24), cy + r * math.sin(k * math.pi / 24), 0.0)
+                                for k in range(49)], "fence")
+        self._rally.ClearField("spheres")
+        for x, y, z in geometry.get("rally", []):
+            r = self._rally.spheres.add()
+            r.pose.position.x, r.pose.position.y, r.pose.position.z = x, y, z
+            r.pose.orientation.w = 1.0
+            r.size.x = r.size.y = r.size.z = 0.4
+            _color(r.color, "rally")
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         pass
@@ -97,9 +166,12 @@ class LiveServer:
         up = SceneUpdate()
         sec, nsec = divmod(t_ns, 1_000_000_000)
 
-        def entity(eid: str) -> Any:
+        def entity(eid: str | None, proto: SceneEntity | None = None) -> Any:
             e = up.entities.add()
-            e.id, e.frame_id = eid, WORLD_FRAME
+            if proto is not None:
+                e.CopyFrom(proto)
+            else:
+                e.id, e.frame_id = eid, WORLD_FRAME
             e.timestamp.seconds, e.timestamp.nanos = sec, nsec
             return e
 
@@ -126,33 +198,28 @@ class LiveServer:
         sp.pose.orientation.w = 1.0
         sp.size.x = sp.size.y = sp.size.z = 0.15
         _color(sp.color, "ref")
-        self._line(entity("planned_path"), self.path, "path")
-        self._line(entity("flown_track"), self.track, "track")
-        fence = entity("geofence")
-        for ring in self.geometry.get("fence_polygons", []):
-            self._line(fence, [*ring, ring[0]] if ring else [], "fence", e_new=False)
-        for cx, cy, r in self.geometry.get("fence_circles", []):
-            ring = [(cx + r * math.cos(k * math.pi / 24), cy + r * math.sin(k * math.pi / 24), 0.0)
-                    for k in range(49)]
-            self._line(fence, ring, "fence", e_new=False)
-        rally = entity("rally_points")
-        for x, y, z in self.geometry.get("rally", []):
-            r = rally.spheres.add()
-            r.pose.position.x, r.pose.position.y, r.pose.position.z = x, y, z
-            r.pose.orientation.w = 1.0
-            r.size.x = r.size.y = r.size.z = 0.4
-            _color(r.color, "rally")
+        for proto in (self._path, self._track, self._fence, self._rally):
+            entity(None, proto)
         return up
 
-    @staticmethod
-    def _line(e: Any, points: list, key: str, e_new: bool = True) -> None:
-        if len(points) < 2:
-            return
-        line = e.lines.add()
-        line.type = line.LINE_STRIP
-        line.pose.orientation.w = 1.0
-        line.thickness, line.scale_invariant = 3.0, True
-        for x, y, z in points:
-            p = line.points.add()
-            p.x, p.y, p.z = x, y, z
-        _color(line.color, key)
+
+def _entity(eid: str) -> SceneEntity:
+    return SceneEntity(id=eid, frame_id=WORLD_FRAME)
+
+
+def _new_line(e: Any, key: str) -> Any:
+    line = e.lines.add()
+    line.type = line.LINE_STRIP
+    line.pose.orientation.w = 1.0
+    line.thickness, line.scale_invariant = 3.0, True
+    _color(line.color, key)
+    return line
+
+
+def _line(e: Any, points: list, key: str) -> None:
+    if len(points) < 2:
+        return
+    line = _new_line(e, key)
+    for x, y, z in points:
+        p = line.points.add()
+        p.x, p.y, p.z = x, y, z

@@ -4,8 +4,14 @@ Encoding and writing (sitl.logs.writer) cost 20-40 us a sample; handing the fiel
 child's lifetime is tied to the pipe: if the flight process dies, even by SIGKILL, the child still finishes
 the file with what it was sent (the summary then says log_incomplete). The child ignores SIGINT/SIGTERM.
 
+The writer reports on a second pipe, one byte each: b"r" it has opened the log, b"l" its live server
+listens, b"1"/b"0" a client subscribes / none does any more. Live only (`--foxglove` without a file), the
+writer hosts the Foxglove server and the flight process follows the last b"1"/b"0". While none does, the flight
+process sends no samples and no MAVLink, only a 10 Hz track point for the scene; the flight loop pays one
+attribute check per sample (:attr:`ProcessRecorder.wants_data`).
+
 Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
-m(avlink), f(lush), l(ive server), g(eometry), c(lose).
+m(avlink), f(lush), l(ive server), g(eometry), k (track point), i (next sample index), c(lose).
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ import threading
 import time
 from typing import Any
 
+from logformat.schema import LIVE_TOPICS
 from sitl.logs.encode import clean, mavlink_schema
 from sitl.logs.writer import LEVELS, DirectMcapRecorder, default_epoch_ns
 from sitl.sample import FlightSample
@@ -28,6 +35,7 @@ from sitl.sample import FlightSample
 _FIELDS = tuple(f.name for f in dataclasses.fields(FlightSample))
 _GET_FIELDS = operator.attrgetter(*_FIELDS)
 _INTERNALS = _FIELDS.index("internals")
+_TRACK_EVERY = LIVE_TOPICS[0].every  # samples per track point of the live scene
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -50,15 +58,29 @@ class ProcessRecorder:
         self._pending: list[tuple[str, Any]] = []
         self._lock = threading.Lock()
         self._mav_schema_sent: set[tuple[str, str]] = set()
+        self._ulog = options.get("ulog")
+        self._n = 0  # samples so far
+        self._gated = False  # live only: samples go to the writer only while a client subscribes
+        self._wanted = False  # a client subscribes (the writer says so on the status pipe)
+        self._sending = True
+        self._live_requested = False
         for out in (self.path, options.get("ulog")):
             if out:
                 with open(out, "wb"):  # errors (bad folder, permissions) surface here, in the caller
                     pass
         env = dict(os.environ)
         env["PYTHONPATH"] = _ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-c", "from sitl.logs.process import writer_main; writer_main()"],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, cwd=_ROOT)
+        self._status_r, status_w = os.pipe()  # writer -> flight process: b"1"/b"0", a client subscribes or not
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", "from sitl.logs.process import writer_main; writer_main()", str(status_w)],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, cwd=_ROOT, pass_fds=(status_w,))
+        finally:
+            os.close(status_w)
+        self._ready = threading.Event()  # the writer has opened the log
+        self._listening = threading.Event()  # its live server accepts connections
+        self._status_thread = threading.Thread(target=self._read_status, name="log-writer-status", daemon=True)
+        self._status_thread.start()
         try:  # room for ~2000 samples in the pipe, so a briefly busy writer does not stall the flight
             import fcntl
 
@@ -93,7 +115,24 @@ class ProcessRecorder:
                 self._send_frame(items)
 
     # ------------------------------------------------------------------------------------------- SampleSink
+    @property
+    def wants_data(self) -> bool:
+        """False while the samples go nowhere (live only, no client): callers may skip work that only feeds
+        the log (the headless MAVLink telemetry)."""
+        return self._wanted or not self._gated
+
     def on_sample(self, s: FlightSample) -> None:
+        n = self._n
+        self._n = n + 1
+        if self._gated:
+            if not self._wanted:  # nobody watches: a track point now and then, nothing else
+                self._sending = False
+                if n % _TRACK_EVERY == 0:
+                    self._queue("k", tuple(s.pos_m))
+                return
+            if not self._sending:  # a client came: the writer's sample count resumes here
+                self._sending = True
+                self._queue("i", n)
         fields = _GET_FIELDS(s)
         if fields[_INTERNALS]:  # the controller may reuse its dict: keep this sample's values
             fields = (*fields[:_INTERNALS], dict(fields[_INTERNALS]), *fields[_INTERNALS + 1:])
@@ -111,6 +150,8 @@ class ProcessRecorder:
         """A MAVLink message sent ('out') or received ('in') by the vehicle, as JSON of msg.to_dict()."""
         if direction not in ("in", "out"):
             raise ValueError(f"mavlink direction must be 'in' or 'out', not {direction!r}")
+        if self._gated and not self._wanted:
+            return
         name = msg.get_type()
         key = (direction, name)
         schema = None
@@ -120,8 +161,38 @@ class ProcessRecorder:
         self._queue("m", (float(t_s), direction, name, msg.to_dict(), schema))
 
     def start_live(self, host: str, port: int, geometry: dict | None = None) -> None:
-        """Serve the flight over the Foxglove WebSocket protocol from the writer process."""
+        """Serve the flight over the Foxglove WebSocket protocol from the writer process. Without a file
+        (MCAP or ULog), samples go to the writer only while a client subscribes (module docstring)."""
+        self._gated = self.path is None and not self._ulog
+        self._live_requested = True
         self._queue("l", (str(host), int(port), geometry), now=True)
+
+    def wait_ready(self, timeout_s: float = 30.0) -> bool:
+        """Wait until the writer has opened the log and, after start_live, its server listens (start-up)."""
+        ok = self._ready.wait(timeout_s)
+        if ok and self._live_requested:
+            ok = self._listening.wait(timeout_s)
+        return ok
+
+    def _read_status(self) -> None:
+        """The status pipe until the writer ends (module docstring)."""
+        fd = self._status_r
+        try:
+            while True:
+                data = os.read(fd, 64)
+                if not data:
+                    break
+                for b in data:
+                    if b == ord("r"):
+                        self._ready.set()
+                    elif b == ord("l"):
+                        self._listening.set()
+                    elif b in b"01":
+                        self._wanted = b == ord("1")
+        except OSError:
+            pass
+        finally:
+            self._wanted = False
 
     def plan_geometry(self, geometry: dict) -> None:
         self._queue("g", geometry)
@@ -150,6 +221,8 @@ class ProcessRecorder:
         if rc != 0 and self.failed is None:
             self.failed = f"the log writer exited with status {rc}; {self.path} may be incomplete"
             print(f"sitl: warning: {self.failed}", file=sys.stderr)
+        self._status_thread.join(timeout=5)
+        os.close(self._status_r)
 
     def __enter__(self) -> ProcessRecorder:
         return self
@@ -172,6 +245,17 @@ def writer_main() -> None:
     inp = sys.stdin.buffer
     rec: Any = None
     path = "?"
+    status_fd = int(sys.argv[1]) if len(sys.argv) > 1 else None
+
+    def report(code: bytes) -> None:
+        if status_fd is not None:
+            try:
+                os.write(status_fd, code)
+            except OSError:
+                pass
+
+    def status(wanted: bool) -> None:  # on a server thread: a client subscribes (b"1") or none does (b"0")
+        report(b"1" if wanted else b"0")
     try:
         while True:
             head = _read_exact(inp, 4)
@@ -189,8 +273,13 @@ def writer_main() -> None:
                     rec.reference_path(*payload)
                 elif kind == "f":
                     rec.flush()
+                elif kind == "k":
+                    rec.track_point(payload)
+                elif kind == "i":
+                    rec.set_sample_index(payload)
                 elif kind == "l":
-                    rec.start_live(*payload)
+                    rec.start_live(*payload, on_wanted=status)
+                    report(b"l")
                 elif kind == "g":
                     rec.plan_geometry(payload)
                 elif kind == "c":
@@ -200,6 +289,7 @@ def writer_main() -> None:
                     path = str(payload["path"])
                     rec = DirectMcapRecorder(payload["path"], payload["metadata"], payload["home_lla"],
                                              payload["start_epoch_ns"], **payload["options"])
+                    report(b"r")
         if rec is not None:  # the flight process went away without closing: finish what we have
             rec.close({"log_incomplete": "the flight process ended without closing the log"})
     except Exception as exc:  # keep what was written readable, say why in one line

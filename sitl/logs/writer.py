@@ -52,6 +52,7 @@ LEVELS = {"debug": Log.DEBUG, "info": Log.INFO, "warning": Log.WARNING, "warn": 
           "error": Log.ERROR, "fatal": Log.FATAL, "critical": Log.FATAL}
 _LIVE_ONLY = {t.topic for t in LIVE_TOPICS}
 _EVERY = {t.topic: t.every for t in PROTO_TOPICS}
+_SCENE_EVERY = LIVE_TOPICS[0].every
 
 
 def default_epoch_ns() -> int:
@@ -81,6 +82,7 @@ class DirectMcapRecorder:
         self._gps_every = max(1, gps_every or _EVERY["/truth/gps"])
         self.context = foxglove.Context()
         self.live: Any = None
+        self._live_only = False  # no file, no ULog: a live server is the only consumer
         self._mcap = None
         if self.path is not None:
             opts = MCAPWriteOptions(chunk_size=int(chunk_size), compression=MCAPCompression.Zstd,
@@ -132,13 +134,38 @@ class DirectMcapRecorder:
         return foxglove.Channel(topic, message_encoding=encoding, context=self.context,
                                 schema=foxglove.Schema(name=schema_name, encoding=schema_enc, data=schema_data))
 
-    def start_live(self, host: str, port: int, geometry: dict | None = None) -> Any:
-        """Serve these channels (and the 3D scene) over the Foxglove WebSocket protocol."""
+    def start_live(self, host: str, port: int, geometry: dict | None = None,
+                   on_wanted: Any = None) -> Any:
+        """Serve these channels (and the 3D scene) over the Foxglove WebSocket protocol. Without a file or
+        another sink, samples are then encoded only while a client subscribes (see :attr:`wants_data`);
+        ``on_wanted(bool)`` hears of each change."""
         from sitl.logs.live import LiveServer
 
-        self.live = LiveServer(self, host, port, geometry)
+        self._live_only = self._mcap is None and not self.extra_sinks
+        self.live = LiveServer(self, host, port, geometry, on_wanted)
         self.extra_sinks.append(self.live)
         return self.live
+
+    def wait_ready(self, timeout_s: float = 30.0) -> bool:
+        """Ready as soon as constructed (ProcessRecorder waits for its writer process)."""
+        return True
+
+    @property
+    def wants_data(self) -> bool:
+        """False while the samples go nowhere (no file, no ULog, no live subscriber): callers may skip work
+        that only feeds the log (e.g. the headless MAVLink telemetry)."""
+        return not self._live_only or self.live.wanted
+
+    def set_sample_index(self, n: int) -> None:
+        """The index of the next sample (the caller left samples out while nobody watched)."""
+        self._n = int(n)
+        if self.live is not None:
+            self.live.set_sample_index(n)
+
+    def track_point(self, pos: tuple) -> None:
+        """The position of a sample left out while nobody watched (every /scene-th one), for the flown track."""
+        if self.live is not None:
+            self.live.add_track(pos)
 
     def plan_geometry(self, geometry: dict) -> None:
         """The plan's fence and rally points (sitl.logs.scene.plan_geometry) for the live scene."""
@@ -162,11 +189,16 @@ class DirectMcapRecorder:
     def on_sample(self, s: FlightSample) -> None:
         if self._closed:
             return
-        t_ns = self.start_epoch_ns + round(s.t_s * 1e9)
         n = self._n
         self._n = n + 1
         self._last_t_s = s.t_s
         live_only = self._mcap is None  # no file: encode only what a live client subscribed to
+        if self._live_only and not self.live.wanted:  # nobody watches: only the flown track
+            if n % _SCENE_EVERY == 0:
+                self.live.add_track(s.pos_m)
+            self.live.set_sample_index(n + 1)
+            return
+        t_ns = self.start_epoch_ns + round(s.t_s * 1e9)
         for ch, enc, present in self._sample_ch:
             if (present is None or present(s)) and not (live_only and not ch.has_sinks()):
                 ch.log(enc(s), log_time=t_ns)
@@ -237,6 +269,8 @@ class DirectMcapRecorder:
         """
         if direction not in ("in", "out"):
             raise ValueError(f"mavlink direction must be 'in' or 'out', not {direction!r}")
+        if self._live_only and not self.live.wanted:
+            return
         name = msg.get_type()
         schema = None if (direction, name) in self._mav_ch else mavlink_schema(msg)
         self.mavlink_dict(t_s, direction, name, msg.to_dict(), schema)
