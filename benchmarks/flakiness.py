@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     keep = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="flaky-"))
     keep.mkdir(parents=True, exist_ok=True)
     junit = keep / "junit.xml"
-    env = dict(os.environ, FLAKY_N=str(args.flights))
+    env = dict(os.environ, FLAKY_N=str(args.flights), FLAKY_KEEP=str(keep))  # live reports: flaky_flights/conftest
     load_start = os.getloadavg()
     t0 = time.monotonic()
     subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", str(args.workers), "-p", "no:cacheprovider",

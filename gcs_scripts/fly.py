@@ -31,6 +31,7 @@ from gcs_scripts.transfer import upload
 
 LINK_LOST_S = 5.0  # no position for this long while flying = contact lost
 FAR_START_M = 500.0  # warn when the plan's first point is farther than this from the vehicle's home
+END_EVIDENCE_S = 3.0  # after the disarm: how long the last item's reached report may still take to arrive
 
 
 @dataclass
@@ -217,6 +218,11 @@ async def fly(link: Link, mission: Mission, *, deadline: float, ready_timeout_s:
             flight.ended = time.monotonic()
             flight.boot_ms_end = w.state.time_boot_ms
             await asyncio.sleep(0.3)  # last positions after the disarm
+            # the last item's MISSION_ITEM_REACHED goes out before the auto-disarm (COM_DISARM_LAND later) but may
+            # be handed to us after it (two MAVSDK streams; a loaded machine): wait for it a little, not judge early
+            end_wait = time.monotonic() + END_EVIDENCE_S
+            while not _mission_done(mission, w.state) and time.monotonic() < end_wait:
+                await asyncio.sleep(0.1)
             st = w.state
             disp.update(st, flight)
         summary = _summary(mission, flight, st, kind, been_airborne, disp_events)
