@@ -3,12 +3,14 @@
 Budget (issue 14): with one client the flight loop does at most 10 % more work; without a client nothing
 measurable. Start-up (writer process, server) is once per run and reported apart from the loop.
 
-Headless (`sitl fly`, sitl.sim.fly_headless, the one flight loop): the PID flight of the paper's Table I
-mission (51 s of sim time), interleaved rounds of six variants: nothing; `--foxglove` without a client; with
-one client subscribed to every channel (a websockets client in its own process, as the Foxglove app would
-be); and the same three with `--log`. Per variant:
+Headless (`sitl fly --controller pid`, sitl.sim.fly_headless, the one flight loop, realistic sensors and,
+when logging or serving, the log's MAVLink telemetry, as the CLI): the paper's Table I mission (its first
+--sim-s seconds, or all 51 s), interleaved rounds of six variants: nothing; `--foxglove` without a client;
+with one client subscribed to every channel (a websockets client in its own process, as the Foxglove app
+would be); and the same three with `--log`. Per variant:
 - start-up: recorder, writer process, server listening (and the client subscribed), until the flight starts;
 - loop CPU: CPU time of the flight loop's thread per simulated second (the loop's own work, the budget);
+- in log: of that, the CPU inside the recorder and the log's telemetry (direct, less noisy than a difference);
 - loop wall: wall time per simulated second (on a busy 2-core machine also other processes' doing);
 - close: finishing the log (a writer still behind the flight finishes here).
 The flight waits for its writer before it starts (start-up), so the loop figures are the steady state.
@@ -20,7 +22,8 @@ without a client, with one client. (`sitl run` always logs.)
 
 Median and spread (min-max) over --repeat rounds.
 
-Usage: .venv/bin/python benchmarks/bench_foxglove.py [--repeat K] [--linked-repeat K] [--speed S] [--window W]
+Usage: .venv/bin/python benchmarks/bench_foxglove.py [--repeat K] [--sim-s S] [--linked-repeat K] [--speed S]
+       [--window W]      (defaults, for `make bench`: 3 rounds of 20 s sim headless, 3 linked rounds at --speed 3)
 """
 
 from __future__ import annotations
@@ -150,16 +153,17 @@ class Timed:
         return call
 
 
-def headless_once(log: bool, fox: str | None, tmp: str) -> dict:
+def headless_once(log: bool, fox: str | None, tmp: str, sim_s: float = 0.0) -> dict:
     """One `sitl fly` flight as the CLI flies it (a recorder and the log's MAVLink telemetry when logging or
-    serving), with the flight waiting for its writer (start-up) before it starts."""
+    serving), with the flight waiting for its writer (start-up) before it starts. ``sim_s``: only the first
+    that many seconds of sim time (0: the whole mission)."""
     from autopilot.mission.qgc import load_mission
     from sitl.headless_mavlink import HeadlessTelemetry
     from sitl.recorder import McapRecorder
     from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
 
     sim = Simulation(SimConfig(mission=load_mission(PLAN), controller="pid", params={"CTRL_TYPE": 0},
-                               mission_name="paper_table1.plan"))
+                               mission_name="paper_table1.plan", sensors="realistic"))  # as `sitl fly` does
     sim.sinks.append(SampleCollector())
     rec = client = on_chunk = None
     t0 = time.perf_counter()
@@ -181,7 +185,7 @@ def headless_once(log: bool, fox: str | None, tmp: str) -> dict:
         on_chunk = timed.timed(HeadlessTelemetry(sim, rec).tick)
     start = time.perf_counter() - t0
     c0, w0 = time.thread_time(), time.perf_counter()
-    fly_headless(sim, on_chunk=on_chunk)
+    fly_headless(sim, max_sim_s=sim_s or None, on_chunk=on_chunk)
     cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
     t1 = time.perf_counter()
     if rec is not None:
@@ -274,10 +278,12 @@ def _ratio(values: list[float], base: list[float]) -> str:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5, help="headless rounds (default 5)")
+    ap.add_argument("--repeat", type=int, default=3, help="headless rounds (default 3)")
+    ap.add_argument("--sim-s", type=float, default=20.0,
+                    help="headless: fly the first S s of sim time of the mission (default 20; 0: all of it)")
     ap.add_argument("--linked-repeat", type=int, default=3, help="linked rounds (default 3; 0: none)")
-    ap.add_argument("--speed", type=float, default=10.0, help="linked --speed (default 10)")
-    ap.add_argument("--window", type=float, default=3.0, help="linked measurement window, wall s (default 3)")
+    ap.add_argument("--speed", type=float, default=3.0, help="linked --speed (default 3)")
+    ap.add_argument("--window", type=float, default=5.0, help="linked measurement window, wall s (default 5)")
     ap.add_argument("--client", metavar="URL", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.client:
@@ -287,10 +293,10 @@ def main() -> int:
           f"{time.strftime('%Y-%m-%d %H:%M')}", flush=True)
     runs: dict = {v: [] for v in HEADLESS}
     with tempfile.TemporaryDirectory() as tmp:
-        headless_once(False, None, tmp)  # warm-up (imports, numba caches)
+        headless_once(False, None, tmp, 2.0)  # warm-up (imports, numba caches)
         for _ in range(args.repeat):
             for v in HEADLESS:
-                runs[v].append(headless_once(v[0], v[1], tmp))
+                runs[v].append(headless_once(v[0], v[1], tmp, args.sim_s))
     print(f"headless `sitl fly` (PID, paper Table I, {runs[HEADLESS[0]][0]['sim_s']:.1f} s sim), {args.repeat} "
           "interleaved rounds, median [min-max]; ratios per round against the same round's base. 'in log' = the "
           "flight thread's CPU inside the recorder and the log's MAVLink telemetry, % of the base's loop CPU:")

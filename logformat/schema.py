@@ -164,6 +164,8 @@ LIVE_TOPICS: tuple[ProtoTopic, ...] = (
                                                      "geofence, rally points"),
 )
 
+SCENE_TRACK_MAX = 5000  # points of the flown track the live scene keeps (one a /scene message)
+
 MAVLINK_TOPIC = "/mavlink/{direction}/{name}"  # json, schema "mavlink.NAME": msg.to_dict()
 MAVLINK_SCHEMA = "mavlink.{name}"
 

@@ -22,11 +22,11 @@ from foxglove.websocket import Capability, ChannelView, Client, ServerListener
 from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
-from logformat.schema import LIVE_TOPICS, WORLD_FRAME
+from logformat.schema import LIVE_TOPICS, SCENE_TRACK_MAX, WORLD_FRAME
 from sitl.logs.encode import file_descriptor_set
 
 SCENE = LIVE_TOPICS[0]
-TRACK_MAX = 5000  # points of the flown track kept (one per SCENE.every samples)
+TRACK_MAX = SCENE_TRACK_MAX
 _COLORS = {"vehicle": (0.9, 0.3, 0.1, 1.0), "path": (0.2, 0.6, 1.0, 0.8), "track": (1.0, 0.8, 0.1, 1.0),
            "ref": (0.1, 0.9, 0.3, 1.0), "wind": (0.3, 0.9, 0.9, 1.0), "force": (0.9, 0.2, 0.9, 1.0),
            "fence": (1.0, 0.2, 0.2, 0.9), "rally": (0.6, 0.4, 1.0, 1.0)}

@@ -7,11 +7,11 @@ the file with what it was sent (the summary then says log_incomplete). The child
 The writer reports on a second pipe, one byte each: b"r" it has opened the log, b"l" its live server
 listens, b"1"/b"0" a client subscribes / none does any more. Live only (`--foxglove` without a file), the
 writer hosts the Foxglove server and the flight process follows the last b"1"/b"0". While none does, the flight
-process sends no samples and no MAVLink, only a 10 Hz track point for the scene; the flight loop pays one
-attribute check per sample (:attr:`ProcessRecorder.wants_data`).
+process sends no samples and no MAVLink, and keeps a 10 Hz track point for the scene (sent when a client
+comes); the flight loop pays an attribute check per sample (:attr:`ProcessRecorder.wants_data`).
 
 Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
-m(avlink), f(lush), l(ive server), g(eometry), k (track point), i (next sample index), c(lose).
+m(avlink), f(lush), l(ive server), g(eometry), k (track points), i (next sample index), c(lose).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import threading
 import time
 from typing import Any
 
-from logformat.schema import LIVE_TOPICS
+from logformat.schema import LIVE_TOPICS, SCENE_TRACK_MAX
 from sitl.logs.encode import clean, mavlink_schema
 from sitl.logs.writer import LEVELS, DirectMcapRecorder, default_epoch_ns
 from sitl.sample import FlightSample
@@ -63,6 +63,7 @@ class ProcessRecorder:
         self._gated = False  # live only: samples go to the writer only while a client subscribes
         self._wanted = False  # a client subscribes (the writer says so on the status pipe)
         self._sending = True
+        self._track: list[tuple] = []  # flown-track points not yet sent (live only, nobody watching)
         self._live_requested = False
         for out in (self.path, options.get("ulog")):
             if out:
@@ -125,13 +126,15 @@ class ProcessRecorder:
         n = self._n
         self._n = n + 1
         if self._gated:
-            if not self._wanted:  # nobody watches: a track point now and then, nothing else
+            if not self._wanted:  # nobody watches: keep a track point now and then, send nothing
                 self._sending = False
-                if n % _TRACK_EVERY == 0:
-                    self._queue("k", tuple(s.pos_m))
+                if n % _TRACK_EVERY == 0 and len(self._track) < SCENE_TRACK_MAX:
+                    self._track.append(tuple(s.pos_m))
                 return
-            if not self._sending:  # a client came: the writer's sample count resumes here
+            if not self._sending:  # a client came: the track so far, then the samples from this one on
                 self._sending = True
+                self._queue("k", self._track)
+                self._track = []
                 self._queue("i", n)
         fields = _GET_FIELDS(s)
         if fields[_INTERNALS]:  # the controller may reuse its dict: keep this sample's values
@@ -274,7 +277,8 @@ def writer_main() -> None:
                 elif kind == "f":
                     rec.flush()
                 elif kind == "k":
-                    rec.track_point(payload)
+                    for pos in payload:
+                        rec.track_point(pos)
                 elif kind == "i":
                     rec.set_sample_index(payload)
                 elif kind == "l":
