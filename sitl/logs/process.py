@@ -5,10 +5,10 @@ child's lifetime is tied to the pipe: if the flight process dies, even by SIGKIL
 the file with what it was sent (the summary then says log_incomplete). The child ignores SIGINT/SIGTERM.
 
 The writer reports on a second pipe, one byte each: b"r" it has opened the log, b"l" its live server
-listens, b"1"/b"0" a client subscribes / none does any more. Live only (`--foxglove` without a file), the
-writer hosts the Foxglove server and the flight process follows the last b"1"/b"0". While none does, the flight
-process sends no samples and no MAVLink, and keeps a 10 Hz track point for the scene (sent when a client
-comes); the flight loop pays an attribute check per sample (:attr:`ProcessRecorder.wants_data`).
+listens, b"1"/b"0" a client subscribes / none does any more. Live only (`--foxglove` without a file, MCAP
+or ULog), the flight process follows the last b"1"/b"0": while no client subscribes it sends no samples and
+no MAVLink and keeps only a 10 Hz track point for the scene (sent when a client comes), so the flight loop
+pays an attribute check per sample (:attr:`ProcessRecorder.wants_data`).
 
 Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
 m(avlink), f(lush), l(ive server), g(eometry), k (track points), i (next sample index), c(lose).
