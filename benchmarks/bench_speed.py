@@ -7,7 +7,7 @@ workers. Prints markdown; docs/scaling.md quotes a run.
     python benchmarks/bench_speed.py [--quick]
 
 Speed figures only mean something as ratios within one run (the machine may be shared: the load average is
-printed with the figures). RotorPy is compared only if it is installed (`pip install rotorpy`).
+printed with the figures). RotorPy side by side: benchmarks/bench_rotorpy.py.
 """
 
 from __future__ import annotations
@@ -103,11 +103,7 @@ def main() -> int:
     base = rows[("pid-mpc", "python", 0)]["rtf"]
     best = rows[("pid-mpc", "numba", 1)]["rtf"]
     print(f"\npid-mpc: fast QP + numba core / OSQP-only + python core = {best / base:.2f}x")
-    try:
-        import rotorpy  # noqa: F401
-        print("RotorPy is installed, but no side-by-side flight is implemented in this benchmark yet")
-    except ImportError:
-        print("RotorPy: not installed here (optional: pip install rotorpy); no side-by-side figure")
+    print("RotorPy side by side: benchmarks/bench_rotorpy.py (optional extra: pip install -e '.[bench]')")
 
     print("\n| whole `sitl fly` process (warm numba cache) | total s | start-up s | process real-time factor "
           "| peak RSS MB (max so far) |")

@@ -22,10 +22,9 @@ import json
 import math
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from gcs_scripts.mcap_read import (
     FlightLog,
@@ -40,6 +39,9 @@ STAGE_LABELS = {"takeoff": "I", "cruise": "II", "landing": "III"}
 STAGE_COLORS = {"takeoff": "#cfe3ff", "cruise": "#d8f5d0", "landing": "#ffe2c2"}
 AXES = ("x", "y", "z")
 RADPS_TO_RPM = 60.0 / (2.0 * math.pi)
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 class AnalyzeError(Exception):
@@ -92,6 +94,14 @@ def _label_stages(ax: Any, spans: list[tuple[str, float, float]]) -> None:
                     va="bottom", fontsize=9, fontweight="bold")
 
 
+def _figure(**kwargs: Any) -> Figure:
+    """A matplotlib Figure. matplotlib is imported here, on first use, not with the module: every `gcs` command
+    loads this module for its subparser, and the others start about half a second sooner without it."""
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
+
 def _save(fig: Figure, out_dir: str, name: str, files: list[str]) -> None:
     path = os.path.join(out_dir, name)
     fig.savefig(path, dpi=110)
@@ -111,7 +121,7 @@ def _write_csv(out_dir: str, name: str, header: list[str], columns: list[Any], f
 def _time_plot(out_dir: str, name: str, title: str, t: np.ndarray, panels: list[tuple[str, list]],
                spans: list[tuple[str, float, float]], files: list[str]) -> None:
     """One figure, one panel per (ylabel, [(values, label, style), ...]), shared time axis."""
-    fig = Figure(figsize=(9, 2.3 * len(panels) + 0.6), layout="constrained")
+    fig = _figure(figsize=(9, 2.3 * len(panels) + 0.6), layout="constrained")
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
     for k, (ax, (ylabel, lines)) in enumerate(zip(axes, panels, strict=True)):
         _shade(ax, spans)
@@ -131,7 +141,7 @@ def _time_plot(out_dir: str, name: str, title: str, t: np.ndarray, panels: list[
 
 def _track_plots(out_dir: str, prefix: str, pos: np.ndarray, ref: np.ndarray | None,
                  path_poses: np.ndarray | None, files: list[str]) -> None:
-    fig = Figure(figsize=(7, 6), layout="constrained")
+    fig = _figure(figsize=(7, 6), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "C0", lw=1.2, label="actual")
     if ref is not None:
@@ -146,7 +156,7 @@ def _track_plots(out_dir: str, prefix: str, pos: np.ndarray, ref: np.ndarray | N
     ax.set_title("3D track (Fig. 11)", fontsize=10)
     _save(fig, out_dir, f"{prefix}track_3d.png", files)
 
-    fig = Figure(figsize=(7, 6), layout="constrained")
+    fig = _figure(figsize=(7, 6), layout="constrained")
     ax = fig.add_subplot()
     ax.plot(pos[:, 0], pos[:, 1], "C0", lw=1.2, label="actual")
     if ref is not None:

@@ -78,10 +78,10 @@ def parse_home(text: str | None) -> tuple[float, float, float] | None:
 
 def _forward_solver_interrupts(stop) -> None:
     """OSQP installs its own SIGINT handler around each solve (its Ctrl-C support) and so swallows a SIGINT
-    that lands there; the solve then reports itself interrupted. Treat that report as the SIGINT it was."""
-    try:
-        import osqp
-    except ImportError:
+    that lands there; the solve then reports itself interrupted. Treat that report as the SIGINT it was.
+    Only when the MPC has loaded OSQP (a PID vehicle starts without importing it)."""
+    osqp = sys.modules.get("osqp")
+    if osqp is None:
         return
     cls = getattr(osqp, "OSQP", None)
     original = getattr(cls, "solve", None)

@@ -4,6 +4,9 @@ step in the numba kernel `sitl/dynamics/kernels.py: quad_step`, state in two pla
 Same interface and public state as `Quadrotor` (properties read and write the arrays), so the sensors, the
 log and the MAVLink services see no difference. tests/test_compiled_core.py holds the two equal step by step
 and over whole flights.
+
+numba is imported when the first CompiledQuadrotor is built, not with this module: the python core (the
+default) never pays numba's import (about 0.3 s of every `sitl fly`/`sitl run` start-up).
 """
 
 from __future__ import annotations
@@ -13,7 +16,6 @@ import math
 import numpy as np
 
 from autopilot.types import Quat, Vec3
-from sitl.dynamics import kernels as K
 from sitl.dynamics.quadrotor import QuadParams, Quadrotor, euler_to_quat, quat_to_euler
 
 
@@ -24,6 +26,9 @@ class CompiledQuadrotor:
                  pos_m: Vec3 = (0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> None:
         if integrator not in ("euler", "rk4"):
             raise ValueError(f"unknown integrator {integrator!r} (euler | rk4)")
+        from sitl.dynamics import kernels as K
+
+        self._k = K
         self.integrator = integrator
         self._mode = K.EULER if integrator == "euler" else K.RK4
         self.s = np.zeros(K.N_STATE)
@@ -96,16 +101,16 @@ class CompiledQuadrotor:
     def step(self, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], wind_mps: Vec3) -> None:
         self._lag(dt_s)
         c = rotor_cmd_radps
-        K.quad_step(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1], wind_mps[2],
-                    self._mode)
+        self._k.quad_step(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1],
+                          wind_mps[2], self._mode)
         self.t_s += dt_s
 
     def run(self, n: int, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], wind_mps: Vec3) -> None:
         """n steps with the same commands and wind."""
         self._lag(dt_s)
         c = rotor_cmd_radps
-        K.quad_run(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1], wind_mps[2],
-                   self._mode, n)
+        self._k.quad_run(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1],
+                         wind_mps[2], self._mode, n)
         for _ in range(n):
             self.t_s += dt_s
 
