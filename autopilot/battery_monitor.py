@@ -1,6 +1,15 @@
 """The flight software's battery estimate, from the power module's voltage and current readings (never the
-world's battery model): coulomb counting over sim time against BAT1_CAPACITY, as PX4's Battery library does when
-the capacity is known, and PX4's warning levels from BAT_LOW_THR, BAT_CRIT_THR and BAT_EMERGEN_THR.
+world's battery model), as PX4's Battery library (lib/battery) makes it when the capacity is known:
+
+- voltage-based state of charge: the load-compensated cell voltage V/n + I R (BAT1_R_INTERNAL) placed linearly
+  between BAT1_V_EMPTY and BAT1_V_CHARGED;
+- coulomb counting of the measured current over sim time against BAT1_CAPACITY;
+- fused as PX4's estimateStateOfCharge: each reading pulls the estimate toward the voltage-based one with the
+  weight 0.03 (1 - soc_v) (the lower the voltage, the harder: no deep discharge), takes off the charge used
+  since the last reading, and never reports more than the coulomb count allows.
+
+So a pack that reads empty (battery OFF injected in the world) is seen at once, and a normal drain is followed
+by its coulomb count. Warning levels are PX4's: BAT_LOW_THR, BAT_CRIT_THR and BAT_EMERGEN_THR.
 """
 
 from __future__ import annotations
@@ -18,6 +27,8 @@ class BatteryMonitor:
         self.current_a = 0.0
         self.consumed_mah = 0.0
         self.energy_j = 0.0
+        self.soc = 1.0  # the fused state of charge
+        self._initialized = False
         self._last_t: float | None = None
 
     def update(self, t_s: float, voltage_v: float, current_a: float) -> None:
@@ -25,9 +36,29 @@ class BatteryMonitor:
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
         self.voltage_v, self.current_a = float(voltage_v), float(current_a)
+        used_mah = self.current_a * dt / 3.6 if dt > 0 else 0.0
+        self.consumed_mah += used_mah
         if dt > 0:
-            self.consumed_mah += self.current_a * dt / 3.6
             self.energy_j += self.voltage_v * self.current_a * dt
+        soc_v = self.soc_voltage_based
+        if not self._initialized:
+            self._initialized = True
+            self.soc = soc_v
+        w = 0.03 * (1.0 - soc_v)
+        soc = (1.0 - w) * self.soc + w * soc_v - used_mah / float(self.params["BAT1_CAPACITY"])
+        self.soc = max(0.0, min(soc, self.coulomb_remaining))
+
+    @property
+    def soc_voltage_based(self) -> float:
+        """State of charge from the load-compensated cell voltage (linear between empty and charged)."""
+        p = self.params
+        ve, vc = float(p["BAT1_V_EMPTY"]), float(p["BAT1_V_CHARGED"])
+        v = self.voltage_v / self.cells + self.current_a * float(p["BAT1_R_INTERNAL"])
+        return min(1.0, max(0.0, (v - ve) / (vc - ve)))
+
+    @property
+    def coulomb_remaining(self) -> float:
+        return max(0.0, 1.0 - self.consumed_mah / float(self.params["BAT1_CAPACITY"]))
 
     @property
     def cells(self) -> int:
@@ -39,13 +70,13 @@ class BatteryMonitor:
 
     @property
     def remaining(self) -> float:
-        return max(0.0, 1.0 - self.consumed_mah / float(self.params["BAT1_CAPACITY"]))
+        return self.soc
 
     @property
     def time_remaining_s(self) -> float:
         if self.current_a <= 0.1:
             return math.inf
-        return (float(self.params["BAT1_CAPACITY"]) - self.consumed_mah) * 3.6 / self.current_a
+        return self.soc * float(self.params["BAT1_CAPACITY"]) * 3.6 / self.current_a
 
     @property
     def charge_state(self) -> int:

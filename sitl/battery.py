@@ -5,6 +5,10 @@ delivers P = sum_k k_m w_k^3 / eta + P_avionics. Per cell, the open-circuit volt
 to BAT1_V_EMPTY with the state of charge; the terminal voltage is OCV - I R with I from P = V I. The state of
 charge integrates I over sim time from BAT1_CAPACITY. It is a SampleSink: the flight loop feeds it the rotor
 speeds at the sample rate, so the drain is a pure function of the flight.
+
+Failure injection (sitl/faults.py, PX4's battery_simulator): battery OFF makes the pack read empty: its
+terminal voltage is that of an empty pack (BAT1_V_EMPTY per cell) at the current drawn, whatever its charge;
+OK restores it. The flight software sees only this voltage and the current (its power module).
 """
 
 from __future__ import annotations
@@ -22,8 +26,9 @@ CHARGE_OK, CHARGE_LOW, CHARGE_CRITICAL, CHARGE_EMERGENCY = 1, 2, 3, 4  # MAV_BAT
 
 
 class Battery:
-    def __init__(self, params) -> None:
+    def __init__(self, params, faults=None) -> None:
         self.params = params
+        self.faults = faults  # the world's FaultState (sitl/faults.py); None: no injection
         self.consumed_mah = 0.0
         self.energy_j = 0.0
         self.current_a = 0.0
@@ -90,6 +95,8 @@ class Battery:
         current = (ocv - math.sqrt(disc)) / (2.0 * r) if disc > 0 else ocv / (2.0 * r)
         self.current_a = current
         self.power_w = power
+        if self.faults is not None and self.faults.battery == "off":  # PX4: force the battery empty
+            ocv = float(self.params["BAT1_V_EMPTY"]) * n
         self.voltage_v = ocv - current * r
         if dt > 0:
             self.consumed_mah += current * dt / 3.6

@@ -31,7 +31,7 @@ SUPPORTED = {
     "baro": ("ok", "off", "stuck", "wrong", "intermittent"),
     "gps": ("ok", "off", "stuck", "wrong", "intermittent"),
     "motor": ("ok", "off", "wrong"),  # wrong: partial thrust (value, default 0.5)
-    "battery": ("ok", "off", "wrong"),  # off: reads empty (emergency); wrong: reads 10 % low
+    "battery": ("ok", "off"),  # off: the pack reads empty (PX4 battery_simulator); other types UNSUPPORTED
 }
 N_MOTORS = 4
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3

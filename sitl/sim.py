@@ -81,7 +81,7 @@ class Simulation:
         self.fault_schedule = sorted(cfg.faults, key=lambda f: f.t_s)
         if self.fault_schedule:
             self.params.set("SYS_FAILURE_EN", 1)  # asking for a fault on the command line enables injection
-        self.battery = Battery(self.params)  # the world's pack; the autopilot reads its power module
+        self.battery = Battery(self.params, self.faults)  # the world's pack; the autopilot reads its power module
         controller = make_controller(cfg.controller, self.params, Airframe.from_params(self.params))
         self.autopilot = Autopilot(self.params, self.home, controller, cfg.mission)
         self.sinks: list[SampleSink] = []

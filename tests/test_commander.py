@@ -9,7 +9,7 @@ import pytest
 from vehicle_fixtures import PyGcs, mavlink, vehicle_starter
 
 from autopilot.types import SensorReading
-from sitl.faults import inject_failure, parse_inject
+from sitl.faults import parse_inject
 from sitl.sim import SimConfig, Simulation
 
 M = mavlink
@@ -120,37 +120,78 @@ def test_linked_battery_critical_returns_and_emergency_lands(vehicles):
         gcs.close()
 
 
+def test_headless_battery_off_reads_empty_and_lands_at_the_emergency_level():
+    """`--inject 8:battery:off` (PX4's battery_simulator: the pack is forced empty): the world's pack now reads
+    an empty pack's voltage; the flight software sees only that voltage and the current, its estimate falls to
+    BAT_EMERGEN_THR through PX4's voltage/coulomb fusion, and COM_LOW_BAT_ACT 3 lands. The pack itself still
+    holds its charge: the action came from what the flight software measured."""
+    sim = Simulation(SimConfig(controller="pid", params={"COM_LOW_BAT_ACT": 3, "CTRL_TYPE": 0},
+                               faults=[parse_inject("8:battery:off")]))
+    modes: list[tuple[float, str]] = []
+    ap = sim.autopilot
+    ap.listeners_mode.append(lambda m: modes.append((sim.t_s, m)))
+    ap.last_reading = sim.sensors.read(sim.quad)
+    assert ap.arm() == (True, "") and ap.takeoff(5.0) == (True, "")
+    assert step_until(sim, lambda s: not ap.armed, 60.0)
+    ev = [(t, text) for t, _, text in sim.events]
+    t_inj = next(t for t, text in ev if text == "failure injected: battery off")
+    t_em = next(t for t, text in ev if text.startswith("battery emergency"))
+    assert 8.0 <= t_inj < 8.01 and t_em > t_inj
+    assert [m for t, m in modes if t >= t_em][:1] == ["LAND"]
+    assert ap.battery.charge_state == 4 and sim.quad.on_ground
+    assert sim.battery.remaining > 0.5  # the world's pack: the fault is in what it reads, not in its charge
+
+
+def test_linked_battery_off_injected_over_mavlink_lands(vehicles):
+    """The same fault through MAV_CMD_INJECT_FAILURE (FAILURE_UNIT_SYSTEM_BATTERY, FAILURE_TYPE_OFF) on
+    `sitl run`: ACCEPTED, then STATUSTEXT "battery emergency", LAND, and the vehicle disarms on the ground."""
+    v = vehicles("--param=COM_LOW_BAT_ACT=3", "--param=SYS_FAILURE_EN=1", "--param=CTRL_TYPE=0", speed=10.0)
+    gcs = PyGcs(v.port)
+    try:
+        assert gcs.connect(15.0)
+        assert gcs.wait("SYS_STATUS", 5.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
+        assert gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+        ack = gcs.command_long(M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan, 5.0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        assert gcs.wait("HEARTBEAT", 30.0, lambda m: m.get_srcComponent() == 1 and m.custom_mode == HOLD)
+        ack = gcs.command_long(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_BATTERY, M.FAILURE_TYPE_OFF, 0)
+        assert ack.result == M.MAV_RESULT_ACCEPTED
+        em = gcs.wait("STATUSTEXT", 20.0, lambda m: m.text.startswith("battery emergency"))
+        assert em is not None and em.severity <= M.MAV_SEVERITY_CRITICAL
+        assert gcs.wait("HEARTBEAT", 3.0, lambda m: m.get_srcComponent() == 1 and m.custom_mode == LAND)
+        assert gcs.wait("HEARTBEAT", 40.0, lambda m: m.get_srcComponent() == 1 and not m.base_mode & 128)
+        bat = gcs.wait("BATTERY_STATUS", 2.0)
+        assert bat.charge_state == M.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+    finally:
+        gcs.close()
+
+
 @pytest.mark.parametrize("breaker", [121212, 0])
-def test_motor_at_half_thrust_failure_detector_as_px4(breaker):
-    """Motor 1 at 50 % thrust in flight: PX4's failure detector trips when roll or pitch stays beyond 60 deg for
-    0.3 s; with the flight-termination circuit breaker engaged (PX4's default) it only warns, released it
-    terminates (disarms). Either way the event is in the log; without a trip the vehicle flies on."""
+def test_failure_detector_trips_on_roll_beyond_its_limit_for_its_time_as_px4(breaker):
+    """PX4's failure detector: roll beyond FD_FAIL_R for FD_FAIL_R_TTRI (a hysteresis: a shorter excursion does
+    not count). The commander of a hovering vehicle is given attitude estimates with 70 deg of roll, first for
+    0.2 s, then for good: only the second trips it, FD_FAIL_R_TTRI after it began. With the flight-termination
+    circuit breaker engaged (PX4's default 121212) it only warns; released, it terminates (disarms)."""
+    import dataclasses
+
     sim = headless({"CTRL_TYPE": 0, "CBRK_FLIGHTTERM": breaker})
     ap = sim.autopilot
     assert step_until(sim, lambda s: ap.mode == "HOLD" and s.t_s > 6.0, 20.0)
-    sim.params.set("SYS_FAILURE_EN", 1)
-    spec = parse_inject("0:motor1:0.5")  # sitl/faults.py: the world's per-motor thrust factor
-    assert inject_failure(sim, spec.unit, spec.ftype, spec.instance, spec.value) == M.MAV_RESULT_ACCEPTED
-    tilt = {"over_s": 0.0, "max": 0.0}
-
-    def watch(s):
-        r, p, _ = s.quad.euler_rad()
-        big = max(abs(r), abs(p))
-        tilt["max"] = max(tilt["max"], big)
-        tilt["over_s"] = tilt["over_s"] + 0.05 if big > math.radians(60.0) else 0.0
-        tilt.setdefault("tripped_truth", False)
-        tilt["tripped_truth"] = tilt["tripped_truth"] or tilt["over_s"] >= 0.35
-
-    step_until(sim, lambda s: ap.commander.fd_tripped, 20.0, watch)
-    events = [text for _, level, text in sim.events if level == "critical"]
-    tripped = any(t.startswith("Critical failure detected") for t in events)
-    assert tripped == ap.commander.fd_tripped
-    if tilt["tripped_truth"]:
-        assert tripped
-    if tripped:
-        assert ap.armed == (breaker == 121212)  # terminate only with the breaker released
-    else:
-        assert tilt["max"] < math.radians(60.0) + 0.1 and ap.armed  # flies on with the thrust it has
+    level = ap.last_reading
+    rolled = dataclasses.replace(level, euler_rad=(math.radians(70.0), *level.euler_rad[1:]))
+    dt, t = 0.002, sim.t_s
+    for k in range(500):  # 0.2 s rolled, 0.8 s level
+        t += dt
+        ap.commander.step(t, rolled if k < 100 else level)
+    assert not ap.commander.fd_tripped
+    t0 = t
+    while not ap.commander.fd_tripped and t < t0 + 2.0:
+        t += dt
+        ap.commander.step(t, rolled)
+    trip = [tt for tt, _, text in sim.events if text.startswith("Critical failure detected")]
+    ttri = sim.params["FD_FAIL_R_TTRI"]
+    assert len(trip) == 1 and t0 + ttri <= t <= t0 + ttri + 2 * dt
+    assert ap.armed == (breaker == 121212)
 
 
 def test_prearm_refuses_while_the_estimator_is_not_ready():
@@ -165,30 +206,33 @@ def test_prearm_refuses_while_the_estimator_is_not_ready():
     assert ap.arm() == (True, "") and ap.armed
 
 
-def test_motor_at_half_thrust_in_the_paper_cruise_is_logged():
-    """`sitl fly missions/paper_table1.plan --inject 22:motor1:0.5`: the fault and the failure detector's
-    verdict reach the flight's event stream (the MCAP /events topic), at sim times."""
+@pytest.mark.parametrize("wind", ["table4"])
+def test_motor_at_half_thrust_in_the_paper_cruise_flies_on_and_lands(wind):
+    """`sitl fly missions/paper_table1.plan --inject 22:motor1:0.5` (realistic sensing, Table IV wind): one
+    rotor at half thrust still gives 1.3 times its share of the hover thrust (k_f w_max^2 / 2 against m g / 4),
+    so the attitude integrators can learn the missing roll, pitch and yaw torque and the mixer can give it
+    (PX4 flies on in the same way). The vehicle stays upright (roll and pitch never beyond the failure
+    detector's limits, which therefore never trip), finishes the mission and lands; the fault is in the
+    flight's event log (the MCAP /events topic) at its sim time."""
     from autopilot.mission.qgc import load_mission
     from sitl.sim import SampleCollector, fly_headless
 
     plan = load_mission("missions/paper_table1.plan")
-    sim = Simulation(SimConfig(mission=plan, controller="pid", params={"CTRL_TYPE": 0},
-                               faults=[parse_inject("22:motor1:0.5")]))
+    sim = Simulation(SimConfig(mission=plan, controller="pid", wind=wind, sensors="realistic", seed=1,
+                               params={"CTRL_TYPE": 0}, faults=[parse_inject("22:motor1:0.5")]))
     col = SampleCollector()
     sim.sinks.append(col)
-    fly_headless(sim, max_sim_s=45.0)
+    fly_headless(sim)
     injected = [t for t, _, text in col.events if text.startswith("failure injected: motor1")]
     assert injected and abs(injected[0] - 22.0) < 0.01
-    cruise = [s for s in col.samples if s.t_s >= 22.0 and s.stage == "cruise"]
-    assert cruise  # the fault hit in the cruise
-    fd = [t for t, level, text in col.events if text.startswith("Critical failure detected")]
-    run = longest = 0
-    for s in col.samples:  # 10 ms apart
-        run = run + 1 if max(abs(s.euler_rad[0]), abs(s.euler_rad[1])) > math.radians(61.0) else 0
-        longest = max(longest, run)
-    if longest >= 35:  # beyond FD_FAIL_R/P for more than FD_FAIL_R_TTRI: PX4's detector trips
-        assert fd
-    if not fd:
-        assert longest < 35
-    if fd:
-        assert fd[0] > 22.0 and sim.autopilot.armed  # CBRK_FLIGHTTERM engaged (PX4 default): warn only
+    assert any(s.t_s >= 22.0 and s.stage == "cruise" for s in col.samples)  # it hit in the cruise
+    after = [s for s in col.samples if s.t_s >= 22.0]
+    p = sim.params
+    assert max(abs(s.euler_rad[0]) for s in after) < math.radians(p["FD_FAIL_R"])
+    assert max(abs(s.euler_rad[1]) for s in after) < math.radians(p["FD_FAIL_P"])
+    assert not sim.autopilot.commander.fd_tripped
+    assert not any(text.startswith("Critical failure detected") for _, _, text in col.events)
+    assert sim.touchdown_t is not None and sim.quad.on_ground and sim.autopilot.landed  # the landing leg
+    last = next(i for i in reversed(plan.items) if i.x != 0.0)  # P5
+    ex, ey = sim.autopilot.frame.horizontal_enu(last.x, last.y)
+    assert math.hypot(sim.quad.pos_m[0] - ex, sim.quad.pos_m[1] - ey) < 1.0  # GPS-class landing (issue 10)

@@ -33,3 +33,27 @@ def test_zero_thrust_request_stays_nonnegative():
     w, u = mix(0.0, 0.2, -0.2, 0.0, AF)
     assert all(wi >= 0.0 for wi in w)
     assert u[1] == pytest.approx(0.2) and u[2] == pytest.approx(-0.2)
+
+
+def test_yaw_at_full_thrust_is_bought_with_thrust_as_px4_mix_yaw():
+    """PX4's mixYaw: at full collective a yaw demand is not simply cut; the rotors may go 15 % of the range
+    over the top along the yaw column, then the collective (never raised) brings them back under it. So some
+    yaw torque is given, the collective drops to pay for it, and roll/pitch are untouched."""
+    fmax = AF.f_max_n
+    w, u = mix(4.0 * fmax, 0.0, 0.0, 0.2, AF)
+    assert all(0.0 <= wi <= AF.w_max_radps * (1 + 1e-12) for wi in w)
+    assert 0.0 < u[3] <= 0.2 + 1e-12 and u[0] < 4.0 * fmax
+    assert u[1] == pytest.approx(0.0, abs=1e-9) and u[2] == pytest.approx(0.0, abs=1e-9)
+    # nothing to desaturate: everything is given as asked
+    w, u = mix(14.715, 0.1, -0.05, 0.05, AF)
+    assert u == pytest.approx((14.715, 0.1, -0.05, 0.05), abs=1e-9)
+
+
+def test_saturation_flags_the_directions_that_push_a_rotor_past_its_limit():
+    from autopilot.control.mixer import saturation
+
+    top = AF.w_max_radps
+    # rotor 1 (front right in eq. 1: +roll, -pitch, +yaw) at its maximum, the others in range
+    (rp, rn), (pp, pn), (yp, yn) = saturation((top, 600.0, 600.0, 600.0), AF)
+    assert (rp, rn, pp, pn, yp, yn) == (True, False, False, True, True, False)
+    assert saturation((600.0, 600.0, 600.0, 600.0), AF) == ((False, False), (False, False), (False, False))

@@ -109,10 +109,9 @@ def test_closed_loop_model_is_stable_and_offset_free():
     position error (eq. 13's integrator), so the MPC's prediction agrees with the PID's known behaviour."""
     for name, ch in models().items():
         Ad, Bd, Ed = discretise(ch, 0.02)
-        if name == "yaw":  # CTRL_YAW_I = 0: its integrator state is decoupled (eigenvalue 1, never fed back)
-            assert max(abs(np.linalg.eigvals(Ad[:3, :3]))) < 1.0
-            continue
         assert max(abs(np.linalg.eigvals(Ad))) < 1.0, name
+        if name == "yaw":  # eq. 2 has no disturbance torque in the yaw model (E = 0)
+            continue
         z_ss = np.linalg.solve(np.eye(ch.n) - Ad, Ed @ np.array([0.7, 0.0]))
         assert abs(z_ss[0]) < 1e-9, name
 
