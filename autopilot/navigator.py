@@ -281,6 +281,12 @@ class MissionNavigator:
 
     def update(self, t: float, pos: Vec3, on_ground: bool) -> RefSample:
         """Reference for time t; advances through elements and items. `pos` is the estimated position."""
+        if self._pending_reach and not self.landed:
+            td = self._pending_reach[0][0]
+            if isinstance(td, Touchdown) and td is not self.active[0] and any(e is td for e in self.active):
+                # down before the landing leg's reference is (it descends slower than the vehicle may): the land
+                # detector decides, as PX4's, so the item is reached before the auto-disarm (COM_DISARM_LAND)
+                self._check_landed(t, td, on_ground)
         while True:
             el = self.active[0]
             if isinstance(el, Touchdown):

@@ -108,3 +108,22 @@ def test_repeated_same_speed_items_do_not_stop_a_fly_through_chain():
         t = next(t for t, s in reached if s == seq)
         v = next(s.vel_mps for s in col.samples if s.t_s >= t)
         assert math.hypot(v[0], v[1]) > 1.0
+
+
+def test_a_landing_item_is_reached_when_the_land_detector_says_landed():
+    """The vehicle may touch down before the landing leg's reference ends (it descends slower near the ground):
+    the LAND item is reached at the land detector's landing, as in PX4, not when the reference gets there, and
+    so before the auto-disarm (COM_DISARM_LAND later). Found by benchmarks/flakiness.py: with the reference's
+    timing, 2 of the first 270 linked flights (both of this shape) disarmed before reporting the item."""
+    r = 50.0
+    items = [at(0, 0, 10, NAV_TAKEOFF), at(r, 0, 10), at(r, r, 12), at(0, r, 0, NAV_LAND)]
+    sim = Simulation(SimConfig(mission=Mission(items, home=HOME), controller="pid", seed=139, sensors="realistic"))
+    reached: list[tuple[float, int]] = []
+    events: list[tuple[float, str]] = []
+    sim.autopilot.listeners_reached.append(lambda seq: reached.append((sim.t_s, seq)))
+    sim.autopilot.listeners_event.append(lambda _lvl, text: events.append((sim.t_s, text)))
+    fly_headless(sim, max_sim_s=120.0, after_landing_s=3.0)
+    landed = [t for t, text in events if text == "landed"]
+    disarmed = [t for t, text in events if text.startswith("disarmed")]
+    assert landed and disarmed and [s for _, s in reached][-1] == 3
+    assert reached[-1][0] <= landed[0] < disarmed[0]
