@@ -32,6 +32,8 @@ def read_junit(junit: Path, keep: Path) -> tuple[int, list[dict]]:
     """(flights, failed flights) from pytest's junit.xml; each failed one's whole report written to keep/."""
     n, failed = 0, []
     for c in ET.parse(junit).getroot().iter("testcase"):
+        if len(c) == 0:
+            continue  # no outcome and no captured output: a flight cut off by an interrupt (Ctrl-C), not flown
         n += 1
         bads = [*c.findall("failure"), *c.findall("error")]
         if bads:  # a flight failed, or its set-up/teardown (both count)
