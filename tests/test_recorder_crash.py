@@ -137,6 +137,8 @@ def test_sigkilled_writer_leaves_a_readable_log(child_proc, tmp_path, pace, writ
     proc = child_proc(path, pace, writer)
     line = proc.stdout.readline()
     assert line.startswith("start"), line
+    first = proc.stdout.readline()  # the first sample is written (on a loaded machine this may take a while)
+    assert first.startswith("at"), first
     time.sleep(1.8)
     kill_mono = time.monotonic()
     if target == "group":
@@ -145,7 +147,7 @@ def test_sigkilled_writer_leaves_a_readable_log(child_proc, tmp_path, pace, writ
         proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=10)
     # the kill may cut the child's last progress line short: only whole "at SIM MONO" lines count
-    fields = (ln.split() for ln in proc.stdout if ln.startswith("at"))
+    fields = (ln.split() for ln in [first, *proc.stdout] if ln.startswith("at"))
     progress = [(float(f[1]), float(f[2])) for f in fields if len(f) == 3]
     # sim time the child had written one second (wall) before it was killed
     written_1s_before = max(t for t, mono in progress if mono <= kill_mono - 1.0)
