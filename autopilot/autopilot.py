@@ -22,6 +22,7 @@ from autopilot.guidance.segments import Hold, Segment, plan_chain
 from autopilot.guided import GuidedApi
 from autopilot.mission.geo import LocalFrame
 from autopilot.mission.model import AMSL_FRAMES, NAV_LAND, NAV_TAKEOFF, POSITION_COMMANDS, Mission
+from autopilot.modes.descend import descend_ref
 from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
@@ -357,7 +358,8 @@ class Autopilot(GuidedApi, CommanderApi, ModeHooks):
         return True, ""
 
     def descend(self) -> None:
-        """PX4's Descend: no position estimate, so level attitude and a slow descent on the baro height."""
+        """PX4's Descend: no position estimate, so level attitude and a landing on the baro height
+        (autopilot/modes/descend.py)."""
         self.queue = []
         self._set_mode("DESCEND", user=False)
 
@@ -452,13 +454,6 @@ class Autopilot(GuidedApi, CommanderApi, ModeHooks):
         self.last_ref, self.last_out = ref, out
         return out, ref
 
-    def _descend_ref(self, s: SensorReading) -> RefSample:
-        """Follow the estimate horizontally (no position correction: the attitude stays level, the drift is
-        the wind's) and sink at MPC_LAND_SPEED from the baro height."""
-        v = self.params["MPC_LAND_SPEED"]
-        vel = (s.vel_mps[0], s.vel_mps[1], -v) if s.vel_valid else (0.0, 0.0, -v)
-        return RefSample(s.pos_m, vel, (0.0, 0.0, 0.0), s.euler_rad[2], 0.0, "landing")
-
     def _reference(self, t: float, s: SensorReading) -> RefSample:
         if not self.armed:
             return RefSample(s.pos_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.euler_rad[2], 0.0, "ground")
@@ -485,7 +480,7 @@ class Autopilot(GuidedApi, CommanderApi, ModeHooks):
         if self.mode == "OFFBOARD" and self.offboard_sp is not None:
             return self._offboard_ref(t)
         if self.mode == "DESCEND":
-            return self._descend_ref(s)
+            return descend_ref(s, self.params)  # PX4's land speed profile on the baro height
         if not self.queue:
             if self.landed:
                 return RefSample(s.pos_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), s.euler_rad[2], 0.0, "ground")

@@ -62,6 +62,8 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_Z_VEL_MAX_UP", R, 3.0, 0.5, 8.0, "m/s", "Maximum ascent speed"),
     _p("MPC_Z_VEL_MAX_DN", R, 1.5, 0.5, 4.0, "m/s", "Maximum descent speed"),
     _p("MPC_LAND_SPEED", R, 0.7, 0.2, 2.0, "m/s", "Final landing descent speed"),
+    _p("MPC_LAND_ALT3", R, 1.0, 0.0, 10.0, "m", "Height below which the landing crawls (PX4: range finder; here baro)"),
+    _p("MPC_LAND_CRWL", R, 0.3, 0.1, 1.0, "m/s", "Landing crawl speed below MPC_LAND_ALT3"),
     _p("MPC_ACC_HOR", R, 3.0, 0.5, 15.0, "m/s^2", "Horizontal acceleration limit for trajectories"),
     _p("MPC_ACC_UP_MAX", R, 4.0, 0.5, 15.0, "m/s^2", "Upward acceleration limit for trajectories"),
     _p("MPC_ACC_DOWN_MAX", R, 3.0, 0.5, 15.0, "m/s^2", "Downward acceleration limit for trajectories"),

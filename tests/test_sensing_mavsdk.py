@@ -1,9 +1,12 @@
 """GPS off in the cruise through MAVSDK's Failure plugin on `sitl run`, against the same fault given headless.
 
-The linked vehicle (realistic sensing, the paper mission) gets MAV_CMD_INJECT_FAILURE from MAVSDK once the
-mission is in its cruise legs; the estimator must report the loss (STATUSTEXT), GPS_RAW_INT must lose its fix,
-and the log's events must show the same sequence, with the same delays after the injection, as a headless
-flight given `--inject` at that sim time.
+The linked vehicle (realistic sensing, the paper mission, PID) gets MAV_CMD_INJECT_FAILURE from MAVSDK 20.9 s of
+sim time after the mission started (where headless `sitl fly --inject 22:gps:off`, whose mission starts at
+1.1 s, has it: in the cruise). The estimator must report the loss (STATUSTEXT), GPS_RAW_INT must lose its
+fix, the commander must descend and land. Then a headless flight of the same plan, seed and fault, armed,
+started and injected at the sim times the linked vehicle's log shows, must tell the same story: the same
+events in the same order, each within two control periods of the linked one's (the commander runs on sim
+time, so the link changes nothing but the log).
 """
 
 from __future__ import annotations
@@ -16,7 +19,6 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.failure import FailureAsync, FailureError, FailureType, FailureUnit
 from mavsdk.asyncio.plugins.mission import MissionAsync
-from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import FixType, TelemetryAsync
 from vehicle_fixtures import ROOT, vehicle_starter
@@ -24,10 +26,13 @@ from vehicle_fixtures import ROOT, vehicle_starter
 from autopilot.mission.qgc import load_mission
 from gcs_scripts.mcap_read import read_log
 from sitl.faults import TYPES, UNITS, FaultSpec
-from sitl.sim import SimConfig, Simulation, fly_headless
+from sitl.sim import SimConfig, Simulation
 
 PLAN = ROOT / "missions" / "paper_table1.plan"
-MARKS = ("failure injected: gps off", "EKF2: GPS data stopped", "EKF2: horizontal position estimate invalid")
+MARKS = ("failure injected: gps off", "EKF2: GPS data stopped", "EKF2: horizontal position estimate invalid",
+         "EKF2: velocity estimate invalid", "no position estimate: descending", "mode: DESCEND", "landed",
+         "disarmed")
+AFTER_MISSION_S = 20.9  # headless --inject 22:gps:off: the mission starts at 1.1 s (estimator alignment)
 
 
 @pytest.fixture
@@ -52,7 +57,7 @@ def _marks(events: list[tuple[float, str]]) -> list[float]:
 
 
 def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicles):
-    v = vehicles("--mission", str(PLAN), speed=8.0)
+    v = vehicles("--mission", str(PLAN), "--param", "CTRL_TYPE=0", speed=10.0)
     texts: list[str] = []
 
     async def body():
@@ -74,15 +79,17 @@ def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicl
             failure = FailureAsync(system)
             await action.arm()
             await mission.start_mission()
-            # plan items 4-6 are the cruise waypoints: item 5 is current on the second cruise leg (~21-31 s)
-            raw = MissionRawAsync(system)
-            await asyncio.wait_for(_first(raw.subscribe_mission_progress(), lambda p: p.current >= 5), 30.0)
+            await tel.set_rate_imu(20.0)  # HIGHRES_IMU is streamed on request
+            t0 = (await asyncio.wait_for(_first(tel.subscribe_imu(), lambda i: True), 5.0)).timestamp_us
+            # HIGHRES_IMU carries the vehicle's sim time: inject once it is AFTER_MISSION_S past the start
+            await asyncio.wait_for(_first(tel.subscribe_imu(), lambda i: i.timestamp_us >= t0 + AFTER_MISSION_S * 1e6),
+                                   30.0)
             try:
                 await failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
             except FailureError as exc:  # MAVSDK may read SYS_FAILURE_EN before our set reached its cache
                 if "DISABLED" not in str(exc).upper():
                     raise
-                await asyncio.sleep(0.5)
+                await asyncio.sleep(0.2)
                 await FailureAsync(system).inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
             info = await asyncio.wait_for(_first(tel.subscribe_gps_info(), lambda g: g.fix_type == FixType.NO_FIX),
                                           10.0)
@@ -94,22 +101,35 @@ def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicl
 
     asyncio.run(asyncio.wait_for(body(), 120.0))
     assert any("GPS data stopped" in t for t in texts), texts
-    assert any("horizontal position estimate invalid" in t for t in texts), texts
+    assert any("no position estimate: descending" in t for t in texts), texts
     assert v.stop() == 0
     log = read_log(str(v.log_path), topics={"/events"})
-    events = [(m.log_time_ns * 1e-9, m.data.message) for m in log.messages("/events")]
-    linked = _marks(events)
+    origin = _marks_origin(log)
+    events = [(m.log_time_ns * 1e-9 - origin, m.data.message) for m in log.messages("/events")]
+    t_arm = next(t for t, text in events if text == "armed")
+    t_mission = next(t for t, text in events if text == "mode: MISSION" and t >= t_arm)
+    linked = _marks([e for e in events if e[0] >= t_arm])
 
-    # the same fault headless, at the sim time the linked vehicle applied it
-    t_inj = linked[0] - _marks_origin(log)
+    # the same plan, seed and fault headless, armed, started and injected at the linked vehicle's sim times
     sim = Simulation(SimConfig(mission=load_mission(str(PLAN)), controller="pid", sensors="realistic",
-                               params={"CTRL_TYPE": 0},
-                               faults=[FaultSpec(t_inj, UNITS["gps"], TYPES["off"])]))
-    fly_headless(sim)
-    headless = _marks([(t, text) for t, _, text in sim.events])
-    assert headless[0] == pytest.approx(t_inj, abs=0.003)  # applied at the first control step after t
-    for a in (1, 2):  # the estimator's reactions come the same time after the fault
-        assert linked[a] - linked[0] == pytest.approx(headless[a] - headless[0], abs=0.15)
+                               params={"CTRL_TYPE": 0}, faults=[FaultSpec(linked[0], UNITS["gps"], TYPES["off"])]))
+    _step_to(sim, t_arm)
+    assert sim.autopilot.arm() == (True, "")
+    _step_to(sim, t_mission)
+    assert sim.autopilot.set_mode("MISSION") == (True, "")
+    while sim.autopilot.armed and sim.t_s < t_mission + 120.0:
+        sim.step(100)
+    headless = _marks([(t, text) for t, _, text in sim.events if t >= t_arm])
+    period = 1.0 / sim.params["CTRL_RATE_HZ"]
+    for mark, a, b in zip(MARKS, linked, headless, strict=True):  # the same events, in the same order, at once
+        assert abs(a - b) <= 2 * period + 1e-6, (mark, a, b)
+    assert linked == sorted(linked) and headless == sorted(headless)
+
+
+def _step_to(sim: Simulation, t_s: float) -> None:
+    """Step the headless flight one physics step at a time up to sim time t_s (as the linked chunks did)."""
+    while sim.t_s < t_s - 1e-9:
+        sim.step(1)
 
 
 def _marks_origin(log) -> float:
