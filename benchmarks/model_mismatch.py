@@ -93,8 +93,12 @@ def findings(rows: list[dict]) -> str:
         f"{mean('nominal', 'table4', 'pid-mpc', 'mean_z'):.4f} m to "
         f"{mean('mass +30 %', 'table4', 'pid-mpc', 'mean_z'):.4f} m: the disturbance observer takes the weight "
         "error as a disturbance, which is the adaptive part working.",
-        "- A weak motor is where the advantage nearly vanishes: the error is a torque the outer-loop observer "
-        "(a force estimate) does not model, so both controllers are left with the attitude loops' error.",
+        "- A weak motor (motor 1 at 85 %, Table IV): PID rms "
+        f"{mean('nominal', 'table4', 'pid'):.4f} -> {mean('motor 1 at 85 %', 'table4', 'pid'):.4f} m, PID-MPC "
+        f"{mean('nominal', 'table4', 'pid-mpc'):.4f} -> {mean('motor 1 at 85 %', 'table4', 'pid-mpc'):.4f} m. "
+        "The error is a torque, which the outer-loop observer (a force estimate) does not model; the attitude "
+        "integrators (PX4's rate-loop I, docs/pid.md) hold it for both controllers, and what remains is the "
+        "transient while they learn it.",
         "- Every flight landed within 1 m of P5 (ideal sensing, the paper's assumption; the mismatch is the only "
         "imperfection here)." if all(r["landed"] and r["final_m"] < 1.0 for r in rows) else
         "- Not every flight landed within 1 m of P5 (see the last column).",

@@ -153,7 +153,10 @@ def section(res: dict, seeds: int, workers: int) -> str:
          f"1..{seeds} (ideal calm air: seed 1 only); maxima are over all seeds.", "",
          f"Command: `.venv/bin/python benchmarks/results_sensing.py --seeds {seeds}`. Machine: "
          f"{platform.machine()}, {os.cpu_count()} cores shared with other work, Python {platform.python_version()}, "
-         f"{workers} flights at a time.", "", HDR, SEP]
+         f"{workers} flights at a time.", "",
+         "The ideal-sensing tables above this section were generated before the attitude integrators and the "
+         "PX4 mixer of issue 10 (docs/pid.md); a seed-1 spot check after the change moves their rms_3d by at "
+         "most 0.0003 m (docs/pid.md), and the ideal rows below are flown with the current code.", "", HDR, SEP]
     for w in WINDS:
         for c in CONTROLLERS:
             for sensors in ("ideal", "realistic"):
@@ -161,7 +164,7 @@ def section(res: dict, seeds: int, workers: int) -> str:
                 if ms:
                     L.append(_row(f"{w}, {c}, {sensors}", ms))
     L += ["", "### Wind plus a fault (Table IV wind, realistic sensing)", "",
-          HDR[:-1] + " max abs roll / pitch after the fault deg | failure detector tripped | Descend |",
+          HDR + " max abs roll / pitch after the fault deg | failure detector tripped | Descend |",
           SEP + "---|---|---|"]
     for name in FAULTS:
         for c in CONTROLLERS:
@@ -185,9 +188,11 @@ READING = (
     "last fix), flags the horizontal position invalid after EKF2_NOAID_TOUT (5 s), and the commander descends "
     "after COM_POS_FS_DELAY (1 s) as PX4's COM_POS_FS chain does (Descend: level, no position correction, "
     "vertical speed from the land speed profile on the baro height: MPC_LAND_SPEED, then MPC_LAND_CRWL below "
-    "MPC_LAND_ALT3). It touches down at the crawl speed, no harder than a normal landing (whose first contact "
-    "is 0.1-0.5 m/s, depending on which way the baro error lies); where it lands is where the coasting and "
-    "the wind carried it, metres to tens of metres from P5, since nothing measures the horizontal position. "
+    "MPC_LAND_ALT3). It touches down at the crawl speed or slower, no harder than the normal landings above "
+    "(their first contact comes at 0.1-0.5 m/s, depending on which way the baro error lies: the landing "
+    "quintic arrives at the baro zero at rest, then creeps at 0.35 m/s). Where it lands is where its coasting "
+    "and the wind carried it, metres to tens of metres from P5, and it arrives with that drift as ground "
+    "speed (up to a few m/s), since nothing measures the horizontal position or velocity any more. "
     "Motor 1 at 50 % thrust at 30 s: the attitude integrators learn the missing torque and PX4's mixer gives "
     "yaw up first, so the vehicle flies on and lands like an undamaged one, after a transient of tens of "
     "degrees of roll and pitch below the failure detector's 60 deg.")

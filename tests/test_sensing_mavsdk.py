@@ -121,6 +121,8 @@ def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicl
         sim.step(100)
     headless = _marks([(t, text) for t, _, text in sim.events if t >= t_arm])
     period = 1.0 / sim.params["CTRL_RATE_HZ"]
+    pairs = zip(MARKS, linked, headless, strict=True)
+    print("linked t, headless - linked (s):", [(mark, round(a, 4), round(b - a, 4)) for mark, a, b in pairs])
     for mark, a, b in zip(MARKS, linked, headless, strict=True):  # the same events, in the same order, at once
         assert abs(a - b) <= 2 * period + 1e-6, (mark, a, b)
     assert linked == sorted(linked) and headless == sorted(headless)

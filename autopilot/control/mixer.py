@@ -83,9 +83,10 @@ def mix(u1: float, u2: float, u3: float, u4: float, af: Airframe
     # then the collective is reduced (never raised) to bring the rotors back under it
     c4 = c * 0.25
     f = [coll + r[0] + c4, coll + r[1] - c4, coll + r[2] + c4, coll + r[3] - c4]
-    _desaturate(f, YAW_SIGN, fmin, fmax + YAW_HEADROOM * room)
-    _desaturate(f, THRUST_SIGN, fmin, fmax, reduce_only=True)
-    f = [fmin if fi < fmin else (fmax if fi > fmax else fi) for fi in f]
+    if min(f) < fmin or max(f) > fmax:  # (inside the range both steps shift by zero: skip them)
+        _desaturate(f, YAW_SIGN, fmin, fmax + YAW_HEADROOM * room)
+        _desaturate(f, THRUST_SIGN, fmin, fmax, reduce_only=True)
+        f = [fmin if fi < fmin else (fmax if fi > fmax else fi) for fi in f]
     inv_kf = 1.0 / af.kf
     w = tuple(math.sqrt(fi * inv_kf) if fi > 0.0 else 0.0 for fi in f)
     L = af.arm_m
