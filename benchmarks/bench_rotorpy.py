@@ -157,13 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     rp = rotorpy_flight(ref_samples, dur)
     print(f"\nSame path (paper mission, Table IV wind, our pid flight's reference, {flight_s:.1f} s), 1 ms step; "
           f"RotorPy over the first {dur:.1f} s (max position error {rp['max_err_m']:.2f} m)\n")
-    print("| flight loop | sim s | real-time factor | sim s per CPU-s | ratio to RotorPy (real time) |")
-    print("|---|---|---|---|---|")
+    print("| flight loop | sim s | real-time factor | sim s per CPU-s | ratio to RotorPy: real time | per CPU-s |")
+    print("|---|---|---|---|---|---|")
     print(f"| RotorPy Multirotor + SE3Control (RK45 per step) | {rp['sim_s']:.1f} | {rp['rtf']:.3f}x | "
-          f"{rp['per_cpu_s']:.3f} | 1 |")
+          f"{rp['per_cpu_s']:.3f} | 1 | 1 |")
     for (ctrl, sensors), r in rows.items():
         print(f"| ours {ctrl}, {sensors} sensing{'' if r['landed'] else ' (NOT landed)'} | {r['sim_s']:.1f} | "
-              f"{r['rtf']:.1f}x | {r['per_cpu_s']:.1f} | {r['rtf'] / rp['rtf']:.0f}x |")
+              f"{r['rtf']:.1f}x | {r['per_cpu_s']:.1f} | {r['rtf'] / rp['rtf']:.0f}x | "
+              f"{r['per_cpu_s'] / rp['per_cpu_s']:.0f}x |")
     print(f"\nload average at end {os.getloadavg()[0]:.1f}")
     return 0
 

@@ -4,7 +4,7 @@ the MPC QP OSQP-only vs the exact fast path; whole-process start-up (warm numba 
 against the MPC horizon N and against flight length (least-squares slopes); campaign throughput at 1 and 2
 workers. Prints markdown; docs/scaling.md quotes a run.
 
-    python benchmarks/bench_speed.py [--quick]
+    python benchmarks/bench_speed.py [--quick] [--cores]    (--cores: only the python/numba core table)
 
 Speed figures only mean something as ratios within one run (the machine may be shared: the load average is
 printed with the figures). RotorPy side by side: benchmarks/bench_rotorpy.py.
@@ -25,26 +25,30 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.mission.qgc import load_mission
-from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
+from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, wait_estimator_ready
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper_table1.plan"
 
 
 def flight(controller: str, core: str, exact: int = 1, wind: str = "table4", plan: Path = PAPER,
-           params: dict | None = None, repeat: int = 2) -> dict:
+           params: dict | None = None, repeat: int = 2, sensors: str = "ideal") -> dict:
     """Best of `repeat` flights: real-time factor (sim / wall) and sim seconds per CPU-second."""
     best: dict | None = None
     for _ in range(repeat):
         prm = {"MPC_QP_EXACT": exact, **(params or {})}
         sim = Simulation(SimConfig(mission=load_mission(plan), wind=wind, controller=controller, core=core,
-                                   params=prm))
+                                   params=prm, sensors=sensors))
         sim.sinks.append(SampleCollector())
+        if not sim.estimator.ready:
+            wait_estimator_ready(sim)  # realistic sensing: the EKF aligns on the pad, not part of the flight
+        t0 = sim.t_s
         c0 = time.process_time()
         wall = fly_headless(sim)
         cpu = time.process_time() - c0
         st = getattr(sim.autopilot.controller, "solve_stats", lambda: None)()
-        row = {"sim_s": sim.t_s, "wall_s": wall, "rtf": sim.t_s / wall, "per_cpu_s": sim.t_s / max(cpu, 1e-9),
+        flown = sim.t_s - t0
+        row = {"sim_s": flown, "wall_s": wall, "rtf": flown / wall, "per_cpu_s": flown / max(cpu, 1e-9),
                "solve_ms": st["solve_time_ms"]["median"] if st and st["solves"] else None,
                "landed": sim.autopilot.landed}
         if best is None or row["rtf"] > best["rtf"]:
@@ -79,6 +83,27 @@ def campaign(workers: int, runs: int) -> float:
     return sum(r["sim_time_s"] for r in data["runs"]) / wall
 
 
+def cores_side_by_side(reps: int) -> None:
+    """python vs numba core, flights interleaved (python, numba, python, ...) so that a change of the machine's
+    load hits both alike; best and median sim s per CPU-second. The numba core runs one control period per
+    compiled call (sitl/dynamics/period.py) and flies the same flight bit for bit."""
+    print(f"\n| core side by side ({reps} interleaved flights each, paper plan, Table IV wind) | sim s per CPU-s "
+          "best | median | numba / python (best, median) |")
+    print("|---|---|---|---|")
+    for ctrl in ("pid", "pid-mpc"):
+        for sensors in ("ideal", "realistic"):
+            got: dict[str, list[float]] = {"python": [], "numba": []}
+            for _ in range(reps):
+                for core in ("python", "numba"):
+                    got[core].append(flight(ctrl, core, params={}, repeat=1, sensors=sensors)["per_cpu_s"])
+            best = {k: max(v) for k, v in got.items()}
+            med = {k: float(np.median(v)) for k, v in got.items()}
+            for core in ("python", "numba"):
+                ratio = (f"{best['numba'] / best['python']:.2f}, {med['numba'] / med['python']:.2f}"
+                         if core == "numba" else "")
+                print(f"| {ctrl}, {sensors} sensing, core {core} | {best[core]:.1f} | {med[core]:.1f} | {ratio} |")
+
+
 def slope(x, y) -> float:
     return float(np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)[0])
 
@@ -89,6 +114,9 @@ def main() -> int:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average at start {os.getloadavg()[0]:.1f}; python {platform.python_version()}")
     flight("pid", "numba", repeat=1)  # compile / load the numba cache outside the timings
+    cores_side_by_side(3 if quick else 4)
+    if "--cores" in sys.argv:
+        return 0
     print("\n| flight (paper plan, Table IV wind, 1 ms Euler) | real-time factor | sim s per CPU-s | QP median ms |")
     print("|---|---|---|---|")
     rows = {}

@@ -99,6 +99,11 @@ class Simulation:
         self.touchdown_t: float | None = None
         self.events: list[tuple[float, str, str]] = []
         self.samples_taken = 0
+        self._period_step = None  # the compiled core's loop, one control period per call (same flight)
+        if cfg.core == "numba":
+            from sitl.dynamics.period import period_stepper
+
+            self._period_step = period_stepper(self)
 
     def _set_rates(self) -> None:
         self.ctrl_div = max(1, int(round(1.0 / (self.params["CTRL_RATE_HZ"] * self.dt_s))))
@@ -136,6 +141,8 @@ class Simulation:
     # ------------------------------------------------------------------ the loop
     def step(self, n: int = 1) -> None:
         """Advance n physics steps."""
+        if self._period_step is not None:
+            return self._period_step(self, n)
         quad, ap, dt = self.quad, self.autopilot, self.dt_s
         ctrl_div, sample_div = self.ctrl_div, self.sample_div
         wind = self.wind

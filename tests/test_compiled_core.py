@@ -1,6 +1,8 @@
 """The compiled dynamics core (sitl/dynamics/kernels.py, numba) against the readable reference
 (sitl/dynamics/quadrotor.py): the same arithmetic in the same order, so the tolerance is zero (bit-for-bit),
-step by step (both integrators, lift-off, flight, touchdown) and over a whole headless flight."""
+step by step (both integrators, lift-off, flight, touchdown) and over whole headless flights, which with the
+compiled core run one control period per call (sitl/dynamics/period.py) against the reference's
+`Simulation.step`."""
 
 from __future__ import annotations
 
@@ -10,9 +12,11 @@ import numpy as np
 import pytest
 
 from autopilot.mission.qgc import load_mission
+from sitl.dynamics.period import position_free
 from sitl.dynamics.quadrotor import QuadParams, Quadrotor
 from sitl.dynamics.quadrotor_compiled import CompiledQuadrotor, make_quadrotor
-from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
+from sitl.faults import parse_inject
+from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, load_wind_model
 
 ROOT = Path(__file__).resolve().parent.parent
 STATE = ("pos_m", "vel_mps", "quat", "omega_radps", "rotor_radps", "last_force_n", "last_accel_body", "last_u",
@@ -57,12 +61,12 @@ def test_state_written_through_the_interface_is_the_state_stepped():
         make_quadrotor("fortran", p, "euler")
 
 
-def _flight(core: str):
-    sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), wind="table3",
-                               controller="pid", seed=5, core=core))
+def _flight(core: str, max_sim_s: float | None = None, **cfg):
+    opts = {"wind": "table3", "controller": "pid", "seed": 5, **cfg}
+    sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core=core, **opts))
     col = SampleCollector()
     sim.sinks.append(col)
-    fly_headless(sim)
+    fly_headless(sim, max_sim_s=max_sim_s)
     return sim, col
 
 
@@ -70,8 +74,31 @@ def _flight(core: str):
 def test_whole_flight_equals_the_reference_bit_for_bit():
     (sa, ca), (sb, cb) = _flight("python"), _flight("numba")
     assert type(sb.quad) is CompiledQuadrotor and type(sa.quad) is Quadrotor
+    assert sb._period_step is not None and sa._period_step is None  # one compiled call per control period
     assert sa.autopilot.landed and sb.autopilot.landed
     assert len(ca.samples) == len(cb.samples) > 1000
     for x, y in zip(ca.samples, cb.samples, strict=True):
         assert (x.t_s, x.pos_m, x.vel_mps, x.quat, x.omega_radps, x.rotor_radps, x.u) == \
                (y.t_s, y.pos_m, y.vel_mps, y.quat, y.omega_radps, y.rotor_radps, y.u)
+    assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
+
+
+def test_period_loop_holds_a_realistic_mpc_flight_with_a_motor_fault_bit_for_bit():
+    """Realistic sensors and EKF, the MPC, Table IV wind, motor 2 at 60 % from 12 s: the first 25 s."""
+    cfg = {"controller": "pid-mpc", "sensors": "realistic", "wind": "table4", "faults": [parse_inject("12:motor2:0.6")]}
+    (sa, ca), (sb, cb) = _flight("python", 25.0, **cfg), _flight("numba", 25.0, **cfg)
+    assert sb._period_step is not None
+    assert len(ca.samples) == len(cb.samples) > 1000
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert (x.t_s, x.pos_m, x.vel_mps, x.quat, x.omega_radps, x.rotor_radps, x.u, x.wind_mps, x.stage) == \
+               (y.t_s, y.pos_m, y.vel_mps, y.quat, y.omega_radps, y.rotor_radps, y.u, y.wind_mps, y.stage)
+    assert sa.events == sb.events and sb.quad.thrust_factor == (1.0, 0.6, 1.0, 1.0)
+
+
+def test_position_dependent_wind_keeps_the_reference_loop():
+    """Dryden turbulence reads the altitude: the period loop, which evaluates the wind before the physics
+    steps of a period, is not used for it."""
+    assert position_free(load_wind_model("table3", 0)) and position_free(load_wind_model("none", 0))
+    assert not position_free(load_wind_model("dryden-moderate", 0))
+    sim = Simulation(SimConfig(wind="dryden-moderate", controller="pid", core="numba"))
+    assert type(sim.quad) is CompiledQuadrotor and sim._period_step is None

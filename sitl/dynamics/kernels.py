@@ -158,3 +158,12 @@ def quad_run(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator, n):
     """n steps with the same rotor commands and wind (the zero-order hold between control steps)."""
     for _ in range(n):
         quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator)
+
+
+@njit(cache=True)
+def quad_period(s, a, p, dt, c0, c1, c2, c3, winds, m, integrator, grounded):
+    """One control period in one call: m steps of `quad_step` with the same rotor commands (the zero-order
+    hold), step j in the wind winds[j] (m x 3); grounded[j] = the on-ground flag after step j."""
+    for j in range(m):
+        quad_step(s, a, p, dt, c0, c1, c2, c3, winds[j, 0], winds[j, 1], winds[j, 2], integrator)
+        grounded[j] = a[10]

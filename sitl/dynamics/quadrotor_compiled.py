@@ -32,6 +32,7 @@ class CompiledQuadrotor:
         self.integrator = integrator
         self._mode = K.EULER if integrator == "euler" else K.RK4
         self.s = np.zeros(K.N_STATE)
+        self._views: tuple | None = None
         self.a = np.zeros(K.N_AUX)
         self.pv = np.zeros(K.N_PARAM)
         self._lag_key: tuple[float, float] | None = None
@@ -63,22 +64,31 @@ class CompiledQuadrotor:
             self.pv[15] = 1.0 - math.exp(-dt_s / tau) if tau > 0.0 else 1.0
 
     # ------------------------------------------------------------------ state views (tuples, as Quadrotor's)
-    def _get(self, lo: int, hi: int) -> tuple:
-        return tuple(self.s[lo:hi].tolist())
+    # The tuples of one state are built together, once, when first read after a step (the sensors, the wind
+    # model and the log read several per control period): `_views` is None after every step and every write.
+    def _all(self) -> tuple:
+        v = self._views
+        if v is None:
+            s, a = self.s.tolist(), self.a.tolist()
+            v = self._views = ((s[0], s[1], s[2]), (s[3], s[4], s[5]), (s[6], s[7], s[8], s[9]),
+                               (s[10], s[11], s[12]), (s[13], s[14], s[15], s[16]), (a[0], a[1], a[2]),
+                               (a[3], a[4], a[5]), (a[6], a[7], a[8], a[9]))
+        return v
 
     def _set(self, lo: int, hi: int, v) -> None:
         self.s[lo:hi] = v
+        self._views = None
 
-    pos_m = property(lambda self: self._get(0, 3), lambda self, v: self._set(0, 3, v))
-    vel_mps = property(lambda self: self._get(3, 6), lambda self, v: self._set(3, 6, v))
-    quat = property(lambda self: self._get(6, 10), lambda self, v: self._set(6, 10, v))
-    omega_radps = property(lambda self: self._get(10, 13), lambda self, v: self._set(10, 13, v))
-    rotor_radps = property(lambda self: self._get(13, 17), lambda self, v: self._set(13, 17, v))
+    pos_m = property(lambda self: self._all()[0], lambda self, v: self._set(0, 3, v))
+    vel_mps = property(lambda self: self._all()[1], lambda self, v: self._set(3, 6, v))
+    quat = property(lambda self: self._all()[2], lambda self, v: self._set(6, 10, v))
+    omega_radps = property(lambda self: self._all()[3], lambda self, v: self._set(10, 13, v))
+    rotor_radps = property(lambda self: self._all()[4], lambda self, v: self._set(13, 17, v))
     thrust_factor = property(lambda self: tuple(self.pv[16:20].tolist()),
                              lambda self, v: self.pv.__setitem__(slice(16, 20), v))
-    last_force_n = property(lambda self: tuple(self.a[0:3].tolist()))
-    last_accel_body = property(lambda self: tuple(self.a[3:6].tolist()))
-    last_u = property(lambda self: tuple(self.a[6:10].tolist()))
+    last_force_n = property(lambda self: self._all()[5])
+    last_accel_body = property(lambda self: self._all()[6])
+    last_u = property(lambda self: self._all()[7])
 
     @property
     def on_ground(self) -> bool:
@@ -87,6 +97,7 @@ class CompiledQuadrotor:
     @on_ground.setter
     def on_ground(self, v: bool) -> None:
         self.a[10] = 1.0 if v else 0.0
+        self._views = None
 
     # ------------------------------------------------------------------ the model
     def inputs(self, w: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
@@ -103,6 +114,7 @@ class CompiledQuadrotor:
         c = rotor_cmd_radps
         self._k.quad_step(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1],
                           wind_mps[2], self._mode)
+        self._views = None
         self.t_s += dt_s
 
     def run(self, n: int, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], wind_mps: Vec3) -> None:
@@ -111,7 +123,19 @@ class CompiledQuadrotor:
         c = rotor_cmd_radps
         self._k.quad_run(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], wind_mps[0], wind_mps[1],
                          wind_mps[2], self._mode, n)
+        self._views = None
         for _ in range(n):
+            self.t_s += dt_s
+
+    def run_period(self, m: int, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], winds,
+                   grounded) -> None:
+        """m steps with the same commands, step j in the wind winds[j] (an m x 3 array); grounded[j] (an array
+        of m floats) is set to the on-ground flag after step j (sitl/dynamics/period.py)."""
+        self._lag(dt_s)
+        c = rotor_cmd_radps
+        self._k.quad_period(self.s, self.a, self.pv, dt_s, c[0], c[1], c[2], c[3], winds, m, self._mode, grounded)
+        self._views = None
+        for _ in range(m):
             self.t_s += dt_s
 
 
