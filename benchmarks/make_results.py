@@ -59,6 +59,15 @@ def trip(v, nd=4) -> str:
     return " / ".join(f(x, nd) for x in v)
 
 
+def _model_mismatch_section(path: Path) -> str:
+    """The section benchmarks/model_mismatch.py keeps between its markers in an existing page, or ''."""
+    from model_mismatch import BEGIN, END
+
+    text = path.read_text(encoding="utf-8") if path.exists() else ""
+    i, j = text.find(BEGIN), text.find(END)
+    return text[i:j + len(END)] if 0 <= i < j else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
@@ -112,14 +121,18 @@ def main(argv: list[str] | None = None) -> int:
         for w, res in main_res.items():
             figure(res, Path(a.figures) / f"fig11_{w}.png", f"Fig. 11: paper mission, wind {w}")
     text = render(main_res, abl, extra, a)
-    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.out).write_text(text, encoding="utf-8")
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    kept = _model_mismatch_section(out)
+    out.write_text(text, encoding="utf-8")
     from results_sensing import run as sensing_run
     from results_sensing import section as sensing_section
     from results_sensing import write as sensing_write
 
     n_sensing = min(a.seeds, 3)  # the realistic-sensing tables (benchmarks/results_sensing.py)
     sensing_write(sensing_section(sensing_run(n_sensing, a.workers), n_sensing, a.workers), a.out)
+    if kept:  # benchmarks/model_mismatch.py owns that section; a rerun of this script keeps it
+        out.write_text(out.read_text(encoding="utf-8").rstrip("\n") + "\n\n" + kept + "\n", encoding="utf-8")
     if a.json:
         dump = {"main": {w: {c: [r["metrics"] for r in v[c]] for c in CONTROLLERS} for w, v in main_res.items()},
                 "ablation": {f"{w} | {n}": [r["metrics"] for r in v] for (w, n), v in abl.items()},

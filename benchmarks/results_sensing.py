@@ -154,9 +154,8 @@ def section(res: dict, seeds: int, workers: int) -> str:
          f"Command: `.venv/bin/python benchmarks/results_sensing.py --seeds {seeds}`. Machine: "
          f"{platform.machine()}, {os.cpu_count()} cores shared with other work, Python {platform.python_version()}, "
          f"{workers} flights at a time.", "",
-         "The ideal-sensing tables above this section were generated before the attitude integrators and the "
-         "PX4 mixer of issue 10 (docs/pid.md); a seed-1 spot check after the change moves their rms_3d by at "
-         "most 0.0003 m (docs/pid.md), and the ideal rows below are flown with the current code.", "", HDR, SEP]
+         "The ideal rows below are the same flights as the tables above (same code, same seeds), repeated here "
+         "beside their realistic-sensing twins.", "", HDR, SEP]
     for w in WINDS:
         for c in CONTROLLERS:
             for sensors in ("ideal", "realistic"):
