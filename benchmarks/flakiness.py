@@ -66,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
                     str(ROOT / "benchmarks" / "flaky_flights")], cwd=ROOT, env=env)
     wall_s = time.monotonic() - t0
     load_end = os.getloadavg()
+    if not junit.exists():  # pytest killed (SIGTERM/SIGKILL) before it could write its report
+        print(f"flakiness: pytest wrote no {junit} (killed?); count the flights from its progress line above, "
+              f"failed flights' reports are in {keep}", file=sys.stderr)
+        return 2
     n, failed = read_junit(junit, keep)
     rate = len(failed) / n if n else float("nan")
     upper = 3.0 / n if n and not failed else None
