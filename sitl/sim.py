@@ -139,30 +139,36 @@ class Simulation:
             s.on_event(self.t_s, level, text)
 
     # ------------------------------------------------------------------ the loop
+    def control_and_sample(self, k: int, t: float) -> None:
+        """What physics step k does before the physics: faults due, sensing, estimation and one control
+        update on control steps; battery and the sample sink on sample steps. Shared by `step` and the
+        compiled core's per-period loop (sitl/dynamics/period.py)."""
+        quad, ap = self.quad, self.autopilot
+        if k % self.ctrl_div == 0:
+            if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
+                self._due_faults(t)
+            reading = self.estimator.update(self.sensors.read(quad))
+            if self.estimator.events:
+                self._estimator_events()
+            out, self.ref = ap.update(t, reading, self.dt_s * self.ctrl_div)
+            self.rotor_cmd = out.rotor_cmd_radps
+        if k % self.sample_div == 0:
+            bat = self.battery
+            bat.update(t, quad.rotor_radps)
+            ap.update_battery(t, bat.voltage_v, bat.current_a)
+            self._sample(t)
+
     def step(self, n: int = 1) -> None:
         """Advance n physics steps."""
         if self._period_step is not None:
             return self._period_step(self, n)
-        quad, ap, dt = self.quad, self.autopilot, self.dt_s
-        ctrl_div, sample_div = self.ctrl_div, self.sample_div
+        quad, dt = self.quad, self.dt_s
         wind = self.wind
         for _ in range(n):
             k = self.step_index
             t = k * dt
             self.t_s = t
-            if k % ctrl_div == 0:
-                if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
-                    self._due_faults(t)
-                reading = self.estimator.update(self.sensors.read(quad))
-                if self.estimator.events:
-                    self._estimator_events()
-                out, self.ref = ap.update(t, reading, dt * ctrl_div)
-                self.rotor_cmd = out.rotor_cmd_radps
-            if k % sample_div == 0:
-                bat = self.battery
-                bat.update(t, quad.rotor_radps)
-                ap.update_battery(t, bat.voltage_v, bat.current_a)
-                self._sample(t)
+            self.control_and_sample(k, t)
             w = wind.velocity_mps(t, quad.pos_m, self.ref)
             if self.wind_scale != 1.0:
                 w = (w[0] * self.wind_scale, w[1] * self.wind_scale, w[2] * self.wind_scale)

@@ -51,7 +51,7 @@ def period_stepper(sim):
 
 def step_periods(sim, n: int) -> None:
     """Advance n physics steps, as `Simulation.step` does, one control period per compiled call."""
-    quad, ap, dt = sim.quad, sim.autopilot, sim.dt_s
+    quad, dt = sim.quad, sim.dt_s
     ctrl_div, sample_div = sim.ctrl_div, sim.sample_div
     wind = sim.wind
     winds, grounded = _buffers(sim, ctrl_div)
@@ -60,19 +60,7 @@ def step_periods(sim, n: int) -> None:
         k = sim.step_index
         t = k * dt
         sim.t_s = t
-        if k % ctrl_div == 0:
-            if sim.fault_schedule and t >= sim.fault_schedule[0].t_s - 1e-9:
-                sim._due_faults(t)
-            reading = sim.estimator.update(sim.sensors.read(quad))
-            if sim.estimator.events:
-                sim._estimator_events()
-            out, sim.ref = ap.update(t, reading, dt * ctrl_div)
-            sim.rotor_cmd = out.rotor_cmd_radps
-        if k % sample_div == 0:
-            bat = sim.battery
-            bat.update(t, quad.rotor_radps)
-            ap.update_battery(t, bat.voltage_v, bat.current_a)
-            sim._sample(t)
+        sim.control_and_sample(k, t)
         # up to the next control step, the next sample step or the end, whichever comes first
         m = min(ctrl_div - k % ctrl_div, sample_div - k % sample_div, end - k)
         pos, ref, scale = quad.pos_m, sim.ref, sim.wind_scale
