@@ -17,12 +17,11 @@ Two kinds of log:
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
 import sys
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -34,15 +33,10 @@ from gcs_scripts.mcap_read import (
     read_log,
     sample_records,
 )
+from gcs_scripts.plotting import stage_spans, time_plot, track_plots, wrap, write_csv
 
-STAGE_LABELS = {"takeoff": "I", "cruise": "II", "landing": "III"}
-STAGE_COLORS = {"takeoff": "#cfe3ff", "cruise": "#d8f5d0", "landing": "#ffe2c2"}
 AXES = ("x", "y", "z")
 RADPS_TO_RPM = 60.0 / (2.0 * math.pi)
-
-if TYPE_CHECKING:
-    from matplotlib.figure import Figure
-
 
 class AnalyzeError(Exception):
     """Bad input for `gcs analyze` (one line for the user)."""
@@ -62,117 +56,6 @@ def _clean(value: Any) -> Any:
     return value
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
-def _stage_spans(t: np.ndarray, stages: list[str]) -> list[tuple[str, float, float]]:
-    spans: list[tuple[str, float, float]] = []
-    if len(t) == 0:
-        return spans
-    start = 0
-    for i in range(1, len(stages) + 1):
-        if i == len(stages) or stages[i] != stages[start]:
-            t1 = float(t[i]) if i < len(t) else float(t[-1])
-            spans.append((stages[start], float(t[start]), t1))
-            start = i
-    return spans
-
-
-def _shade(ax: Any, spans: list[tuple[str, float, float]]) -> None:
-    for name, t0, t1 in spans:
-        if name not in STAGE_COLORS:
-            continue
-        ax.axvspan(t0, t1, color=STAGE_COLORS[name], alpha=0.6, lw=0, zorder=0)
-
-
-def _label_stages(ax: Any, spans: list[tuple[str, float, float]]) -> None:
-    for name, t0, t1 in spans:
-        label = STAGE_LABELS.get(name)
-        if label and t1 > t0:
-            ax.text(0.5 * (t0 + t1), 1.01, label, transform=ax.get_xaxis_transform(), ha="center",
-                    va="bottom", fontsize=9, fontweight="bold")
-
-
-def _figure(**kwargs: Any) -> Figure:
-    """A matplotlib Figure. matplotlib is imported here, on first use, not with the module: every `gcs` command
-    loads this module for its subparser, and the others start about half a second sooner without it."""
-    from matplotlib.figure import Figure
-
-    return Figure(**kwargs)
-
-
-def _save(fig: Figure, out_dir: str, name: str, files: list[str]) -> None:
-    path = os.path.join(out_dir, name)
-    fig.savefig(path, dpi=110)
-    files.append(name)
-
-
-def _write_csv(out_dir: str, name: str, header: list[str], columns: list[Any], files: list[str]) -> None:
-    rows = zip(*[list(c) for c in columns], strict=True)
-    with open(os.path.join(out_dir, name), "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        for row in rows:
-            w.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in row])
-    files.append(name)
-
-
-def _time_plot(out_dir: str, name: str, title: str, t: np.ndarray, panels: list[tuple[str, list]],
-               spans: list[tuple[str, float, float]], files: list[str]) -> None:
-    """One figure, one panel per (ylabel, [(values, label, style), ...]), shared time axis."""
-    fig = _figure(figsize=(9, 2.3 * len(panels) + 0.6), layout="constrained")
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
-    for k, (ax, (ylabel, lines)) in enumerate(zip(axes, panels, strict=True)):
-        _shade(ax, spans)
-        for values, label, style in lines:
-            ax.plot(t, values, style, lw=1.0, label=label)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        if any(label for _, label, _ in lines):
-            ax.legend(loc="upper right", fontsize=8)
-        ax.text(0.005, 0.97, f"{chr(ord('a') + k)})", transform=ax.transAxes, va="top", fontsize=9)
-        if k == 0:
-            _label_stages(ax, spans)
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title, fontsize=10)
-    _save(fig, out_dir, name, files)
-
-
-def _track_plots(out_dir: str, prefix: str, pos: np.ndarray, ref: np.ndarray | None,
-                 path_poses: np.ndarray | None, files: list[str]) -> None:
-    fig = _figure(figsize=(7, 6), layout="constrained")
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], "C0", lw=1.2, label="actual")
-    if ref is not None:
-        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference")
-    if path_poses is not None and len(path_poses):
-        ax.plot(path_poses[:, 0], path_poses[:, 1], path_poses[:, 2], "o:", color="grey", ms=3, lw=0.8,
-                label="planned path")
-    ax.set_xlabel("X east [m]")
-    ax.set_ylabel("Y north [m]")
-    ax.set_zlabel("Z up [m]")
-    ax.legend(fontsize=8)
-    ax.set_title("3D track (Fig. 11)", fontsize=10)
-    _save(fig, out_dir, f"{prefix}track_3d.png", files)
-
-    fig = _figure(figsize=(7, 6), layout="constrained")
-    ax = fig.add_subplot()
-    ax.plot(pos[:, 0], pos[:, 1], "C0", lw=1.2, label="actual")
-    if ref is not None:
-        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1.0, label="reference")
-    if path_poses is not None and len(path_poses):
-        ax.plot(path_poses[:, 0], path_poses[:, 1], "o:", color="grey", ms=3, lw=0.8, label="planned path")
-    ax.set_xlabel("X east [m]")
-    ax.set_ylabel("Y north [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Track, top view (Fig. 11)", fontsize=10)
-    _save(fig, out_dir, f"{prefix}track_top.png", files)
-
-
-# ------------------------------------------------------------------------------------------------ metrics
 def null_metrics(meta: dict[str, Any], landed: bool | None = None) -> dict[str, Any]:
     """The metrics JSON shape with null wherever the simulator's truth would be needed (ground logs)."""
     return {
@@ -229,12 +112,12 @@ def _vehicle_outputs(log: FlightLog, records: list[dict[str, Any]], out_dir: str
         "pos_m", "ref_pos_m", "euler_rad", "att_sp_rad", "u", "rotor_radps", "rotor_cmd_radps", "wind_mps",
         "wind_force_n", "vel_mps")}
     stages = [str(r["stage"]) for r in records]
-    spans = _stage_spans(t, stages)
+    spans = stage_spans(t, stages)
     pos, ref = arr["pos_m"], arr["ref_pos_m"]
     dev = pos - ref
     eul, sp = arr["euler_rad"], arr["att_sp_rad"]
     att_dev = eul - sp
-    att_dev[:, 2] = _wrap(att_dev[:, 2])
+    att_dev[:, 2] = wrap(att_dev[:, 2])
     # deviation figures cover the metrics window (in_mission: take-off start to touchdown), like the metrics
     outside = ~np.array([bool(r["in_mission"]) for r in records])
     dev_plot, att_dev_plot = dev.copy(), att_dev.copy()
@@ -242,34 +125,34 @@ def _vehicle_outputs(log: FlightLog, records: list[dict[str, Any]], out_dir: str
     att_dev_plot[outside] = np.nan
     rpm = arr["rotor_radps"] * RADPS_TO_RPM
 
-    _time_plot(out_dir, "fig09_position_deviation.png",
+    time_plot(out_dir, "fig09_position_deviation.png",
                "Centre-of-mass deviation from the reference (Fig. 9 a-c); I, II, III: take-off, cruise, "
                "landing",
                t, [(f"Δ{a} [m]", [(dev_plot[:, i], "", "C0")]) for i, a in enumerate(AXES)], spans, files)
     names = (("roll φ", 0), ("pitch θ", 1), ("yaw ψ", 2))
-    _time_plot(out_dir, "fig09_attitude.png", "Attitude and its setpoint (Fig. 9 d-f)", t,
+    time_plot(out_dir, "fig09_attitude.png", "Attitude and its setpoint (Fig. 9 d-f)", t,
                [(f"{n} [rad]", [(eul[:, i], "actual", "C0"), (sp[:, i], "setpoint", "k--")])
                 for n, i in names],
                spans, files)
-    _time_plot(out_dir, "fig10_attitude_deviation.png", "Attitude deviation from the setpoint (Fig. 10)", t,
+    time_plot(out_dir, "fig10_attitude_deviation.png", "Attitude deviation from the setpoint (Fig. 10)", t,
                [(f"Δ{n} [rad]", [(att_dev_plot[:, i], "", "C3")]) for n, i in names], spans, files)
     path_poses = None
     path_msgs = log.messages("/reference/path")
     if path_msgs:
         last = path_msgs[-1].data
         path_poses = np.array([(p.position.x, p.position.y, p.position.z) for p in last.poses], dtype=float)
-    _track_plots(out_dir, "fig11_", pos, ref, path_poses, files)
+    track_plots(out_dir, "fig11_", pos, ref, path_poses, files)
     u = arr["u"]
-    _time_plot(out_dir, "fig12_controls.png", "Controlled states U1..U4 (Fig. 12)", t,
+    time_plot(out_dir, "fig12_controls.png", "Controlled states U1..U4 (Fig. 12)", t,
                [("U1 [N]", [(u[:, 0], "", "C0")]), ("U2 [N m]", [(u[:, 1], "", "C1")]),
                 ("U3 [N m]", [(u[:, 2], "", "C2")]), ("U4 [N m]", [(u[:, 3], "", "C3")])], spans, files)
-    _time_plot(out_dir, "rotor_speeds.png", "Rotor speeds", t,
+    time_plot(out_dir, "rotor_speeds.png", "Rotor speeds", t,
                [("rotor speed [rpm]", [(rpm[:, i], f"rotor {i + 1}", f"C{i}") for i in range(4)])],
                spans, files)
     wind, force = arr["wind_mps"], arr["wind_force_n"]
     couples = (("x", 0, "pitch θ", 1, 13), ("y", 1, "roll φ", 0, 14), ("z", 2, "yaw ψ", 2, 15))
     for axis, i, angle, j, fig_no in couples:
-        _time_plot(out_dir, f"fig{fig_no}_wind_{axis}.png",
+        time_plot(out_dir, f"fig{fig_no}_wind_{axis}.png",
                    f"Wind along {axis.upper()}, deviation along {axis.upper()}, and {angle} "
                    f"(layout of Figs. {fig_no} and {fig_no + 3})", t,
                    [(f"wind V_{axis} [m/s]", [(wind[:, i], "velocity", "C0")]),
@@ -279,20 +162,20 @@ def _vehicle_outputs(log: FlightLog, records: list[dict[str, Any]], out_dir: str
 
     if all(r.get("est_pos_m") is not None for r in records):
         _estimate_plot(out_dir, t, records, pos, eul, spans, files)
-    _write_csv(out_dir, "position.csv",
+    write_csv(out_dir, "position.csv",
                ["t_s", "x_m", "y_m", "z_m", "ref_x_m", "ref_y_m", "ref_z_m", "dev_x_m", "dev_y_m", "dev_z_m",
                 "vx_mps", "vy_mps", "vz_mps", "stage", "leg", "in_mission"],
                [t, *pos.T, *ref.T, *dev.T, *arr["vel_mps"].T, stages, [r["leg"] for r in records],
                 [r["in_mission"] for r in records]], files)
-    _write_csv(out_dir, "attitude.csv",
+    write_csv(out_dir, "attitude.csv",
                ["t_s", "roll_rad", "pitch_rad", "yaw_rad", "roll_sp_rad", "pitch_sp_rad", "yaw_sp_rad",
                 "roll_dev_rad", "pitch_dev_rad", "yaw_dev_rad"], [t, *eul.T, *sp.T, *att_dev.T], files)
-    _write_csv(out_dir, "controls.csv", ["t_s", "u1_n", "u2_nm", "u3_nm", "u4_nm"], [t, *u.T], files)
-    _write_csv(out_dir, "rotors.csv",
+    write_csv(out_dir, "controls.csv", ["t_s", "u1_n", "u2_nm", "u3_nm", "u4_nm"], [t, *u.T], files)
+    write_csv(out_dir, "rotors.csv",
                ["t_s"] + [f"w{i}_radps" for i in range(1, 5)] + [f"w{i}_rpm" for i in range(1, 5)]
                + [f"cmd{i}_radps" for i in range(1, 5)],
                [t, *arr["rotor_radps"].T, *rpm.T, *arr["rotor_cmd_radps"].T], files)
-    _write_csv(out_dir, "wind.csv",
+    write_csv(out_dir, "wind.csv",
                ["t_s", "wind_x_mps", "wind_y_mps", "wind_z_mps", "force_x_n", "force_y_n", "force_z_n"],
                [t, *wind.T, *force.T], files)
 
@@ -302,12 +185,12 @@ def _estimate_plot(out_dir: str, t: np.ndarray, records: list[dict[str, Any]], p
     """Realistic sensing: the onboard estimate (/estimate/state) against the truth, position and attitude."""
     est = np.array([r["est_pos_m"] for r in records], dtype=float)
     est_eul = np.array([r["est_euler_rad"] for r in records], dtype=float)
-    _time_plot(out_dir, "estimate_vs_truth.png", "Onboard estimate (EKF) against the truth", t,
+    time_plot(out_dir, "estimate_vs_truth.png", "Onboard estimate (EKF) against the truth", t,
                [(f"{a} [m]", [(pos[:, i], "truth", "C0"), (est[:, i], "estimate", "C1--")])
                 for i, a in enumerate(AXES)]
                + [(f"{n} [rad]", [(eul[:, i], "truth", "C0"), (est_eul[:, i], "estimate", "C1--")])
                   for i, n in enumerate(("roll", "pitch", "yaw"))], spans, files)
-    _write_csv(out_dir, "estimate.csv", ["t_s", "est_x_m", "est_y_m", "est_z_m", "est_roll_rad", "est_pitch_rad",
+    write_csv(out_dir, "estimate.csv", ["t_s", "est_x_m", "est_y_m", "est_z_m", "est_roll_rad", "est_pitch_rad",
                                          "est_yaw_rad"], [t, *est.T, *est_eul.T], files)
 
 
@@ -348,10 +231,10 @@ def _ground_outputs(log: FlightLog, out_dir: str, files: list[str]) -> dict[str,
         pos = np.column_stack([e, n, u])
         tt = np.array(lla_t)
         info["position_source"] = fix_topics and "foxglove.LocationFix" or "GLOBAL_POSITION_INT"
-        _track_plots(out_dir, "", pos, None, None, files)
-        _time_plot(out_dir, "altitude.png", "Altitude above home", tt,
+        track_plots(out_dir, "", pos, None, None, files)
+        time_plot(out_dir, "altitude.png", "Altitude above home", tt,
                    [("up [m]", [(pos[:, 2], "", "C0")]), ("AMSL [m]", [(a[:, 2], "", "C1")])], spans, files)
-        _write_csv(out_dir, "track.csv", ["t_s", "lat_deg", "lon_deg", "alt_m", "x_m", "y_m", "z_m"],
+        write_csv(out_dir, "track.csv", ["t_s", "lat_deg", "lon_deg", "alt_m", "x_m", "y_m", "z_m"],
                    [tt, *a.T, *pos.T], files)
     else:
         local = _mavlink(log, "LOCAL_POSITION_NED")
@@ -359,19 +242,19 @@ def _ground_outputs(log: FlightLog, out_dir: str, files: list[str]) -> dict[str,
             tt = np.array([(m.log_time_ns - t0_ns) / 1e9 for m in local])
             pos = np.array([(m.data["y"], m.data["x"], -m.data["z"]) for m in local], dtype=float)
             info["position_source"] = "LOCAL_POSITION_NED"
-            _track_plots(out_dir, "", pos, None, None, files)
-            _write_csv(out_dir, "track.csv", ["t_s", "x_m", "y_m", "z_m"], [tt, *pos.T], files)
+            track_plots(out_dir, "", pos, None, None, files)
+            write_csv(out_dir, "track.csv", ["t_s", "x_m", "y_m", "z_m"], [tt, *pos.T], files)
     att = _mavlink(log, "ATTITUDE")
     if att:
         ta = np.array([(m.log_time_ns - t0_ns) / 1e9 for m in att])
         ned = np.array([(m.data["roll"], m.data["pitch"], m.data["yaw"]) for m in att], dtype=float)
         # NED/FRD -> ENU/FLU: roll unchanged, pitch negated, yaw = pi/2 - yaw_ned.
-        enu = np.column_stack([ned[:, 0], -ned[:, 1], _wrap(np.pi / 2 - ned[:, 2])])
+        enu = np.column_stack([ned[:, 0], -ned[:, 1], wrap(np.pi / 2 - ned[:, 2])])
         info["attitude_source"] = "ATTITUDE"
-        _time_plot(out_dir, "attitude.png", "Attitude (from ATTITUDE, ENU/FLU)", ta,
+        time_plot(out_dir, "attitude.png", "Attitude (from ATTITUDE, ENU/FLU)", ta,
                    [("roll φ [rad]", [(enu[:, 0], "", "C0")]), ("pitch θ [rad]", [(enu[:, 1], "", "C1")]),
                     ("yaw ψ [rad]", [(enu[:, 2], "", "C2")])], spans, files)
-        _write_csv(out_dir, "attitude.csv", ["t_s", "roll_rad", "pitch_rad", "yaw_rad"], [ta, *enu.T], files)
+        write_csv(out_dir, "attitude.csv", ["t_s", "roll_rad", "pitch_rad", "yaw_rad"], [ta, *enu.T], files)
     landed = None
     ext = _mavlink(log, "EXTENDED_SYS_STATE")
     if ext:
