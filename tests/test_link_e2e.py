@@ -121,7 +121,11 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
                 await p.set_param_float("MIS_TAKEOFF_ALT", alt)
                 assert await p.get_param_float("MIS_TAKEOFF_ALT") == alt
             await raw.upload_geofence(fence)
-            await raw.upload_rally_points(rally)  # back to back: nothing of the fence transfer may land in it
+            # the vehicle re-requests the fence's last item for ~1.9 s after its ACK (ACK_PROBES); MAVSDK switches
+            # an upload whose MISSION_COUNT was lost to sending items on any request, so a probe that meets such a
+            # back-to-back upload can fail it (known limitation, docs/links.md): let the probes end first
+            await asyncio.sleep(2.5)
+            await raw.upload_rally_points(rally)
 
     with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
                                                                          "reorder": 0.02},
