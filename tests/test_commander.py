@@ -98,15 +98,20 @@ def test_position_loss_descends_and_lands():
     assert sim.quad.on_ground and max(abs(v) for v in sim.quad.vel_mps) < 0.5
 
 
+def _arm_and_take_off(gcs: PyGcs, alt_m: float) -> None:
+    """Connect, wait for the pre-arm checks, arm and take off to alt_m: each step must be ACCEPTED."""
+    assert gcs.connect(15.0)
+    assert gcs.wait("SYS_STATUS", 5.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
+    assert gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    ack = gcs.command_long(M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan, alt_m)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+
+
 def test_linked_battery_critical_returns_and_emergency_lands(vehicles):
     v = vehicles(*[f"--param={k}={val}" for k, val in BATTERY.items()], speed=10.0)
     gcs = PyGcs(v.port)
     try:
-        assert gcs.connect(15.0)
-        assert gcs.wait("SYS_STATUS", 5.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
-        assert gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-        ack = gcs.command_long(M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan, 7.0)
-        assert ack.result == M.MAV_RESULT_ACCEPTED
+        _arm_and_take_off(gcs, 7.0)
         crit = gcs.wait("STATUSTEXT", 30.0, lambda m: m.text.startswith("battery critical"))
         assert crit is not None and crit.severity <= M.MAV_SEVERITY_CRITICAL
         assert gcs.wait("HEARTBEAT", 3.0, lambda m: m.get_srcComponent() == 1 and m.custom_mode == RTL)
@@ -148,11 +153,7 @@ def test_linked_battery_off_injected_over_mavlink_lands(vehicles):
     v = vehicles("--param=COM_LOW_BAT_ACT=3", "--param=SYS_FAILURE_EN=1", "--param=CTRL_TYPE=0", speed=10.0)
     gcs = PyGcs(v.port)
     try:
-        assert gcs.connect(15.0)
-        assert gcs.wait("SYS_STATUS", 5.0, lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK)
-        assert gcs.command_long(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-        ack = gcs.command_long(M.MAV_CMD_NAV_TAKEOFF, math.nan, 0, 0, math.nan, math.nan, math.nan, 5.0)
-        assert ack.result == M.MAV_RESULT_ACCEPTED
+        _arm_and_take_off(gcs, 5.0)
         assert gcs.wait("HEARTBEAT", 30.0, lambda m: m.get_srcComponent() == 1 and m.custom_mode == HOLD)
         ack = gcs.command_long(M.MAV_CMD_INJECT_FAILURE, M.FAILURE_UNIT_SYSTEM_BATTERY, M.FAILURE_TYPE_OFF, 0)
         assert ack.result == M.MAV_RESULT_ACCEPTED
