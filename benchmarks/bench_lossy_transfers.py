@@ -33,8 +33,7 @@ from pymavlink import mavutil  # noqa: E402
 from sitl.testing import vehicle  # noqa: E402
 
 MAVSDK_ATTEMPTS = 5  # MavlinkMissionTransferClient::retries: attempts per step (request/send), timeout 0.5 s
-LAST_ITEM_RESENDS = MAVSDK_ATTEMPTS - 1  # MAVSDK's budget for the last item after its first send: the
-# re-sends the vehicle's probes (sitl/mavlink/missions.py ACK_PROBES) can draw on before it gives up
+FINAL_ACK_PROBES = 8  # sitl/mavlink/final_ack.py PROBES: the vehicle's questions after a final ACK
 HOME = (-2.2108, -80.9594, 2.0)
 
 
@@ -50,9 +49,10 @@ def download_ceiling(n: int, p_up: float, p_down: float) -> float:
 
 
 def final_ack_fail(p_up: float, p_down: float) -> float:
-    """The final ACK lost and none of the vehicle's probes (request the last item -> the item again -> the ACK
-    again) completing within the last item's remaining budget (each probe that reaches MAVSDK spends one)."""
-    return p_down * (1.0 - (1.0 - p_up) * (1.0 - p_down)) ** LAST_ITEM_RESENDS
+    """The final ACK lost and none of the vehicle's questions (MISSION_REQUEST out -> MAVSDK's answer in -> the
+    ACK again out, three datagrams) completing; each question refreshes MAVSDK's timeout, so it spends none of
+    its budget (ambiguous answers after a lost frame, which delay the ACK, are left out: first order)."""
+    return p_down * (1.0 - (1.0 - p_up) * (1.0 - p_down) ** 2) ** FINAL_ACK_PROBES
 
 
 def upload_ceiling(n: int, p_up: float, p_down: float) -> float:

@@ -5,6 +5,7 @@ RADIO_STATUS, exposure warnings and --require-signing."""
 from __future__ import annotations
 
 import asyncio
+import random
 import subprocess
 import sys
 
@@ -95,7 +96,8 @@ def test_the_injector_in_testing_vehicle_builds_the_cli_flags():
 
 def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
     """MAVSDK's own retries over 10 % loss each way (+ duplication, reordering): the whole parameter list, set
-    and read back, a fence and a rally upload. Budgets: each step 5+ attempts, so a failure here is < 0.1 %."""
+    and read back, then a fence, a rally and two mission uploads back to back (benchmarks/back_to_back_uploads.py
+    runs these over many seeds). Budgets: each step 5+ attempts, so a failure here is < 0.1 %."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
@@ -108,6 +110,7 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
     fence = [RawItem(s, 5, 5001, 0, 1, 4.0, 0.0, 0.0, 0.0, lat0 + dx, lon0 + dy, 0.0, 1)
              for s, (dx, dy) in enumerate([(-5000, -5000), (-5000, 5000), (5000, 5000), (5000, -5000)])]
     rally = [RawItem(s, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, lat0 + 1000 * s, lon0, 20.0, 2) for s in range(3)]
+    first, second = blt.make_items(random.Random(5), 6), blt.make_items(random.Random(6), 4)
 
     async def body(url: str) -> None:
         async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
@@ -120,12 +123,12 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
             for alt in (7.5, 9.0, 11.25):
                 await p.set_param_float("MIS_TAKEOFF_ALT", alt)
                 assert await p.get_param_float("MIS_TAKEOFF_ALT") == alt
+            # back to back, no pause: the vehicle's questions about each final ACK (sitl/mavlink/final_ack.py) meet
+            # the next upload, sometimes one whose MISSION_COUNT was lost
             await raw.upload_geofence(fence)
-            # the vehicle re-requests the fence's last item for ~1.9 s after its ACK (ACK_PROBES); MAVSDK switches
-            # an upload whose MISSION_COUNT was lost to sending items on any request, so a probe that meets such a
-            # back-to-back upload can fail it (known limitation, docs/links.md): let the probes end first
-            await asyncio.sleep(2.5)
             await raw.upload_rally_points(rally)
+            for mission in (first, second):
+                await raw.upload_mission(mission)
 
     with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
                                                                          "reorder": 0.02},
@@ -134,6 +137,7 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
         clean = blt.CleanLink(v.pymavlink_url)
         try:
             c = clean.conn
+            assert clean.stored() == [blt.raw_key(it) for it in second]  # the second mission, whole
             for mt, want in ((1, fence), (2, rally)):
                 c.mav.mission_request_list_send(1, 1, mt)
                 cnt = c.recv_match(type="MISSION_COUNT", blocking=True, timeout=3.0,

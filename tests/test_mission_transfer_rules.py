@@ -1,8 +1,10 @@
 """The upload rules that make transfers survive loss (sitl/mavlink/missions.py, docs/links.md), against a
 pymavlink ground station that loses, duplicates and reorders on purpose: re-requests on the vehicle's own
 timer for as long as the sender stays, never advancing twice, a stale item walking the sender forward, and
-the final MISSION_ACK sent once and re-sent for a re-sent last item, which the vehicle asks for (never a blind
-repeat of the ACK, which could land in the sender's next transfer)."""
+the final MISSION_ACK sent once and re-sent only to a sender still waiting for it (sitl/mavlink/final_ack.py: asked
+with MISSION_REQUEST, told from a next upload whose MISSION_COUNT was lost by the packet sequence numbers; never a
+blind repeat, which could land in the sender's next transfer). A lost frame is simulated by skipping a sequence
+number (lose())."""
 
 from __future__ import annotations
 
@@ -36,7 +38,34 @@ def requests_until(g: PyGcs, t_s: float) -> list:
     out = []
     end = time.monotonic() + t_s
     while time.monotonic() < end:
-        out += [m for m in g.pump(0.02) if m.get_type() in ("MISSION_REQUEST_INT", "MISSION_ACK")]
+        out += [m for m in g.pump(0.02) if m.get_type() in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")]
+    return out
+
+
+def lose(g: PyGcs) -> None:
+    """A frame of the ground station's lost on the way: its sequence number is skipped."""
+    g.mav.seq = (g.mav.seq + 1) % 256
+
+
+def unsupported(mission_type: int):
+    """MAVSDK's answer to a MISSION_REQUEST while it uploads (UploadWorkItem::process_mission_request)."""
+    return M.MAVLink_mission_ack_message(1, 1, M.MAV_MISSION_UNSUPPORTED, mission_type)
+
+
+def upload(g: PyGcs, its: list, mission_type: int = 0) -> None:
+    """A whole upload; returns after the vehicle's final ACK (checked ACCEPTED)."""
+    g.send(M.MAVLink_mission_count_message(1, 1, len(its), mission_type))
+    for s in range(len(its)):
+        assert g.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == mission_type)
+        g.send(its[s])
+    ack = g.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, mission_type)
+
+
+def probe(g: PyGcs, its: list, timeout_s: float = 1.0):
+    """The vehicle's next question about the final ACK: MISSION_REQUEST for the last item, never _INT."""
+    out = g.wait("MISSION_REQUEST", timeout_s)
+    assert out is not None and (out.seq, out.mission_type) == (len(its) - 1, its[0].mission_type)
     return out
 
 
@@ -78,12 +107,79 @@ def test_rerequests_while_the_sender_stays_then_duplicates_stale_items_and_the_f
     seen = requests_until(gcs, 1.5)  # we act as if the ACK was lost: the vehicle asks for the last item again
     acks = [m for m in seen if m.get_type() == "MISSION_ACK"]
     assert len(acks) == 1 and acks[0].type == M.MAV_MISSION_ACCEPTED and acks[0].mission_type == 0
-    probes = [m for m in seen if m.get_type() == "MISSION_REQUEST_INT"]
-    assert len(probes) >= 2 and {(m.seq, m.mission_type) for m in probes} == {(4, 0)}
-    gcs.send(its[4])  # the last item again (the answer of a sender that missed the ACK): the ACK again
+    probes = [m for m in seen if m.get_type() != "MISSION_ACK"]
+    assert len(probes) >= 2 and {(m.get_type(), m.seq, m.mission_type) for m in probes} == {("MISSION_REQUEST", 4, 0)}
+    gcs.send(its[4])  # the last item again (QGroundControl's answer when it missed the ACK): the ACK again
     ack = gcs.wait("MISSION_ACK", 1.0)
     assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
     assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in its]  # never advanced twice
+
+
+def test_a_lost_final_ack_is_sent_again_to_mavsdks_answer(gcs):
+    its = items(3)
+    upload(gcs, its)  # ... and the ACK is lost: MAVSDK waits; it answers the vehicle's question with UNSUPPORTED
+    probe(gcs, its)
+    gcs.send(unsupported(0))
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
+
+
+def test_an_answer_after_a_lost_frame_waits_out_the_senders_timeout_then_gets_the_ack(gcs):
+    """Something of the sender's was lost since its last item: it may have been a next upload's COUNT, so no ACK
+    and no question for longer than MAVSDK's 0.5 s timeout; asked again, an answer with nothing lost since the
+    previous one is the old upload (a new one would have re-sent its COUNT meanwhile)."""
+    its = items(3)
+    upload(gcs, its)
+    lose(gcs)  # e.g. a heartbeat
+    probe(gcs, its)
+    gcs.send(unsupported(0))
+    t0 = time.monotonic()
+    seen = requests_until(gcs, 0.9)
+    assert seen == []  # no ACK, no probe: quiet
+    probe(gcs, its, 1.0)
+    assert time.monotonic() - t0 >= 0.9
+    gcs.send(unsupported(0))
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
+
+
+def test_a_next_upload_of_another_type_whose_count_was_lost_is_not_harmed(gcs):
+    fence = items(4)
+    for m in fence:
+        m.mission_type, m.command, m.frame, m.param1 = 1, 5001, 5, 4.0
+    upload(gcs, fence, 1)
+    lose(gcs)  # the rally upload's MISSION_COUNT
+    probe(gcs, fence)
+    gcs.send(unsupported(2))  # MAVSDK answers with the type of its current (rally) upload
+    assert requests_until(gcs, 1.5) == []  # no ACK; and no more questions: the sender has moved on
+    rally = items(2)
+    for m in rally:
+        m.mission_type, m.command = 2, 5100
+    upload(gcs, rally, 2)  # its COUNT again (MAVSDK's timeout): the upload goes through
+
+
+def test_a_next_upload_of_the_same_type_whose_count_was_lost_is_not_harmed(gcs):
+    first, second = items(4), items(6)
+    upload(gcs, first)
+    lose(gcs)  # the second upload's MISSION_COUNT
+    probe(gcs, first)
+    gcs.send(unsupported(0))  # the same answer as the old upload's: ambiguous, and a frame is missing
+    assert requests_until(gcs, 0.5) == []  # no ACK (it would end the new upload) and quiet, so that ...
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(second), 0))  # ... MAVSDK's timeout re-sends the COUNT
+    for s in range(len(second)):
+        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s)
+        gcs.send(second[s])
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
+    assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in second]
+
+
+def test_no_ack_to_a_sender_that_never_asked(gcs):
+    its = items(3)
+    upload(gcs, its)  # the sender has its ACK and stays idle: it never answers
+    seen = requests_until(gcs, 2.5)
+    assert seen and all((m.get_type(), m.seq) == ("MISSION_REQUEST", 2) for m in seen)  # questions only
+    assert len(seen) <= 8
 
 
 def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
@@ -103,9 +199,10 @@ def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
     assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 1)
     # the rally upload starts now; its MISSION_COUNT is lost. Wait as long as the vehicle's probes last
     # (a client resends its count after 0.5 s; the silence here is longer than any client's)
+    lose(gcs)
     seen = requests_until(gcs, 2.5)
     assert [m for m in seen if m.get_type() == "MISSION_ACK"] == []
-    assert all(m.seq == len(fence) - 1 for m in seen)  # never seq 0: the rally upload's first request
+    assert all((m.get_type(), m.seq) == ("MISSION_REQUEST", len(fence) - 1) for m in seen)  # never _INT
     gcs.send(M.MAVLink_mission_count_message(1, 1, len(rally), 2))  # the count again
     for s in range(len(rally)):
         assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 2)
@@ -118,14 +215,13 @@ def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
         assert c is not None and c.count == n
 
 
-def test_a_one_item_upload_gets_its_ack_once_and_again_for_the_item(gcs):
+def test_a_one_item_upload_is_asked_about_too(gcs):
+    """A MISSION_REQUEST for seq 0 is no first request to MAVSDK (only _INT is), so one item is asked about too."""
     one = items(1)
-    gcs.send(M.MAVLink_mission_count_message(1, 1, 1, 0))
-    assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 0)
-    gcs.send(one[0])
-    seen = requests_until(gcs, 1.0)  # no probe: a request for seq 0 would be a next upload's first request
-    assert [m.get_type() for m in seen] == ["MISSION_ACK"]
-    gcs.send(one[0])
+    upload(gcs, one)
+    seen = requests_until(gcs, 0.6)
+    assert seen and all((m.get_type(), m.seq) == ("MISSION_REQUEST", 0) for m in seen)
+    gcs.send(unsupported(0))
     ack = gcs.wait("MISSION_ACK", 1.0)
     assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
 

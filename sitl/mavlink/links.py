@@ -123,6 +123,11 @@ class Link:
         self.bad_frames = 0
         self.unknown_frames = 0
         self.last_rx_wall: float | None = None
+        # per sender (sysid, compid): the last MAVLink packet sequence number and how often one did not follow the
+        # one before (a frame lost or reordered on the way); every received message carries the count as of its
+        # own arrival (msg.rx_gaps): equal on two messages = nothing of that sender's was lost between them
+        self._rx_seq: dict[tuple[int, int], int] = {}
+        self._rx_gaps: dict[tuple[int, int], int] = {}
         self.send_errors = 0
         self.injector = None
         if faults is not None:
@@ -222,6 +227,7 @@ class Link:
             mid = m.get_msgId()
             if mid == mavlink.MAVLINK_MSG_ID_UNKNOWN:  # a message id we do not know: ignored quietly
                 self.unknown_frames += 1
+                self._count_seq(m)  # but it was not lost
                 continue
             if mid < 0:  # MAVLink_bad_data (bad CRC, bad signature, bad prefix)
                 self.bad_frames += 1
@@ -230,7 +236,18 @@ class Link:
                 self.bad_frames += 1
                 continue
             self.rx_frames += 1
+            self._count_seq(m)
             out.append(m)
+
+    def _count_seq(self, m) -> None:
+        """Stamp the message with its sender's gap count (rx_gaps) as of its own arrival."""
+        key = (m.get_srcSystem(), m.get_srcComponent())
+        seq = m.get_seq()
+        last = self._rx_seq.get(key)
+        if last is not None and seq != last and seq != (last + 1) & 0xFF:  # the same number again: a duplicate
+            self._rx_gaps[key] = self._rx_gaps.get(key, 0) + 1
+        self._rx_seq[key] = seq
+        m.rx_gaps = self._rx_gaps.get(key, 0)
 
     def close(self) -> None:
         try:

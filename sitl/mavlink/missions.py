@@ -13,16 +13,14 @@ request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends s
 the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it
 is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late copy. Like PX4
 the final MISSION_ACK goes out once, and a re-sent last item is answered with it again. MAVSDK never re-sends the
-last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks for it: after the ACK it
-re-requests the last item (ACK_PROBES times, on the retry timer) until the sender sends anything else. A sender
-still waiting for the ACK answers with the item, and gets the ACK again; a sender that has the ACK ignores the
-request, even in a next transfer whose MISSION_COUNT was lost (MAVSDK ignores a request beyond the item it expects:
-seq count - 1 >= 1 while it waits for its first request). A blind repeat of the ACK would instead end such a next
-transfer (MAVSDK does not check an ACK's mission type). A one-item upload has no such safe request (seq 0 is a new
-transfer's first request), so it gets the ACK once, as from PX4. The received items are validated
-(autopilot.mission.model.validate_items) and replace the stored set only when the transfer is complete and valid;
-anything else leaves the good mission in place. Items are stored exactly as received (NaNs included); degE7 <->
-degrees goes through sitl.mavlink.frames, so a download is bit exact.
+last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks whether the ACK arrived
+(sitl/mavlink/final_ack.py: a MISSION_REQUEST, which MAVSDK answers without changing its state, and the packet
+sequence numbers, which tell the old upload from a next one whose MISSION_COUNT was lost) and sends it again only
+to the old upload. A blind repeat of the ACK would end such a next transfer (MAVSDK does not check an ACK's
+mission type), and so would a MISSION_REQUEST_INT (MAVSDK stops re-sending its COUNT on any). The received items
+are validated (autopilot.mission.model.validate_items) and replace the stored set only when the transfer is
+complete and valid; anything else leaves the good mission in place. Items are stored exactly as received (NaNs
+included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
 
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT per item (the ground
 station drives it and retries). MISSION_CLEAR_ALL and MISSION_SET_CURRENT are answered; progress is MISSION_CURRENT
@@ -42,6 +40,7 @@ from autopilot.mission.model import (
     validate_items,
 )
 from sitl.mavlink import frames
+from sitl.mavlink.final_ack import Finished
 from sitl.mavlink.links import mavlink
 
 M = mavlink
@@ -51,10 +50,9 @@ M = mavlink
 # docs/links.md). At 0.1 s two requests in a row may be lost before it counts one.
 RETRY_S = 0.1
 RETRY_MAX_S = 0.24  # the cap of the round-trip-based timer (two re-requests inside MAVSDK's 0.5 s); the timer of
-# item 0 and of the ACK probes, which have no probe between them (see tick)
+# item 0, which has no probe between its re-requests (see tick)
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
 COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
-ACK_PROBES = 8  # re-requests of the last item after the final ACK (every retry_s), unless the sender moved on
 MAX_ITEMS = 10000
 TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
 TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "geofence", MISSION_TYPE_RALLY: "rally points"}
@@ -106,21 +104,6 @@ def item_from_msg(msg) -> MissionItem:
 def error_code(message: str) -> int:
     m = re.search(r"field '([a-z0-9]+)", message)
     return FIELD_ERRORS.get(m.group(1), M.MAV_MISSION_INVALID) if m else M.MAV_MISSION_INVALID
-
-
-@dataclass
-class Finished:
-    """The last upload's final ACK: re-sent for a re-sent last item, which the vehicle asks for ACK_PROBES times
-    (see the module docstring) until the sender moves on."""
-
-    link: object
-    sysid: int
-    compid: int
-    mission_type: int
-    count: int
-    result: int
-    wall: float  # the last ACK or probe sent
-    probes: int = 0
 
 
 class MissionService:
@@ -221,13 +204,16 @@ class MissionService:
         fin = self.finished
         if fin is not None and fin.link is link and fin.sysid == msg.get_srcSystem() \
                 and fin.compid == msg.get_srcComponent():
-            if t in ("MISSION_ITEM_INT", "MISSION_ITEM") and int(msg.seq) == fin.count - 1 \
-                    and int(msg.mission_type) == fin.mission_type and self.upload is None:
-                fin.wall = self.s.wall()
-                self._send_final_ack(fin)  # the last item again: our ACK was lost (PX4 does the same)
+            is_item = t in ("MISSION_ITEM_INT", "MISSION_ITEM")
+            if self.upload is None and int(getattr(msg, "mission_type", -1)) == fin.mission_type and (
+                    (is_item and int(msg.seq) == fin.count - 1)
+                    or (t == "MISSION_ACK" and int(msg.type) == M.MAV_MISSION_UNSUPPORTED)):
+                # the last item again, or MAVSDK's answer to a probe: re-send the ACK if it is the old upload
+                if fin.answered(msg, self.s.wall(), is_item):
+                    self.s.send(fin.link, fin.ack_msg())
                 return
-            if t != "MISSION_ACK":
-                self.finished = None  # the sender has moved on: no more probes
+            if t != "MISSION_ACK" or int(msg.mission_type) != fin.mission_type:
+                self.finished = None  # the sender has moved on (an answer of another type too): no more probes
         if t == "MISSION_COUNT":
             self._count(link, msg)
         elif t in ("MISSION_ITEM_INT", "MISSION_ITEM"):
@@ -308,7 +294,7 @@ class MissionService:
         if mt != up.mission_type:
             self.upload = None
             self.uploads_refused += 1
-            self._final(up, M.MAV_MISSION_INVALID_SEQUENCE, now)
+            self._final(up, M.MAV_MISSION_INVALID_SEQUENCE, now, msg)
             return
         up.last_rx_wall = now
         seq = int(msg.seq)
@@ -331,32 +317,30 @@ class MissionService:
             self._request_next(now)
             return
         self.upload = None
-        self._finish(link, msg, up)
+        self._finish(msg, up)
 
-    def _finish(self, link, msg, up: Upload) -> None:
+    def _finish(self, msg, up: Upload) -> None:
         mt = up.mission_type
         try:
             warnings = validate_items(up.items, mt, source=f"{TYPE_NAMES[mt]} upload", require_nonempty=False)
         except PlanError as exc:
             self.uploads_refused += 1
-            self._final(up, error_code(str(exc)), self.s.wall())
+            self._final(up, error_code(str(exc)), self.s.wall(), msg)
             self.s.statustext("error", str(exc))
             return
         self._replace(mt, up.items)
         self.uploads_accepted += 1
-        self._final(up, M.MAV_MISSION_ACCEPTED, self.s.wall())
+        self._final(up, M.MAV_MISSION_ACCEPTED, self.s.wall(), msg)
         self.s.statustext("info", f"{TYPE_NAMES[mt]}: {len(up.items)} items accepted")
         for w in warnings[:5]:
             self.s.statustext("warning", w)
         if mt == MISSION_TYPE_MISSION:
             self.s.send_all(self.mission_current_msg())
 
-    def _final(self, up: Upload, result: int, now: float) -> None:
-        self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now)
-        self._send_final_ack(self.finished)
-
-    def _send_final_ack(self, fin: Finished) -> None:
-        self.s.send(fin.link, M.MAVLink_mission_ack_message(fin.sysid, fin.compid, fin.result, fin.mission_type))
+    def _final(self, up: Upload, result: int, now: float, last_msg) -> None:
+        self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now,
+                                 getattr(last_msg, "rx_gaps", None))
+        self.s.send(up.link, self.finished.ack_msg())
 
     def _request(self, link, msg, as_int: bool) -> None:
         mt, seq = int(msg.mission_type), int(msg.seq)
@@ -421,13 +405,8 @@ class MissionService:
             else:
                 self._request_next(now, first=False)
         fin = self.finished
-        if fin is not None and fin.count >= 2 and fin.probes < ACK_PROBES and now - fin.wall >= RETRY_MAX_S:
-            # did the sender get the ACK? A sender still waiting answers with the last item (and gets the ACK
-            # again); any other state of any sender ignores a request for item count - 1 >= 1
-            fin.probes += 1
-            fin.wall = now
-            self.s.send(fin.link, M.MAVLink_mission_request_int_message(fin.sysid, fin.compid, fin.count - 1,
-                                                                       fin.mission_type))
+        if fin is not None and fin.probe_due(now):  # did the sender get the final ACK? (final_ack.py)
+            self.s.send(fin.link, fin.probe_msg(now))
         if self._pending_reached:
             for seq in self._pending_reached:
                 self.s.send_all(M.MAVLink_mission_item_reached_message(seq))
