@@ -1,77 +1,146 @@
-"""`sitl campaign`: Monte-Carlo flights over seeds, across processes (dask.distributed) or a given scheduler.
-
-A flight is a pure function of (plan, wind, controller, seed, parameters), so each run is one task that
-reads the plan file and returns its metrics dict; nothing is shared between tasks.
+"""`sitl campaign`: Monte-Carlo flights over seeds, in batches, across processes (dask.distributed).
 
   sitl campaign PLAN --wind NAME --controller C --runs N [--workers K] [--scheduler ADDRESS] --out DIR
-writes DIR/campaign.json = {"runs": [metrics, ...], "aggregate": {...}}.
+                [--batch-size B] [--resume] [--sensors ideal|realistic] [--core python|numba]
+
+One dask task is a batch of seeds flown in one worker process (sitl/campaign_batch.py); batches go to a
+LocalCluster of K processes, or unchanged to an existing scheduler (`--scheduler tcp://host:8786`). Results
+are appended to DIR/runs.jsonl as batches return and summarised in DIR/campaign.json (sitl/campaign_store.py);
+`--resume` flies only the seeds not yet recorded. A flight that raises is recorded (seed, error type,
+message) and the campaign goes on; a batch whose worker died is flown again seed by seed, and a seed whose
+worker dies again is recorded as lost. The exit code is 0 when every flight has metrics, 4 otherwise.
+Progress goes to stderr (sitl/campaign_progress.py).
 """
 
 from __future__ import annotations
 
-import json
-import statistics
+import math
+from collections.abc import Callable
 from pathlib import Path
 
+from sitl.campaign_batch import FlightSpec, fly_batch, fly_single
+from sitl.campaign_store import LOST, CampaignStore, StoreError, aggregate, identity
 
-def fly_one(plan: str, wind: str, controller: str, seed: int, params: dict) -> dict:
-    """One headless flight; the campaign's unit of work (must stay importable by workers)."""
-    from autopilot.mission.qgc import load_mission
-    from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics
+__all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size"]
 
-    sim = Simulation(SimConfig(mission=load_mission(plan), wind=wind, controller=controller, seed=seed,
-                               params=params, mission_name=Path(plan).name))
-    col = SampleCollector()
-    sim.sinks.append(col)
-    wall = fly_headless(sim)
-    return run_metrics(sim, col, wall, Path(plan).name)
+BATCHES_PER_WORKER = 4  # default batch size: the pending flights over (workers x this); see docs/scaling.md
+MAX_DEFAULT_BATCH = 16
 
 
-def aggregate(runs: list[dict]) -> dict:
-    def col(key_path):
-        vals = []
-        for r in runs:
-            v = r
-            for k in key_path:
-                v = v[k] if v is not None else None
-            if v is not None:
-                vals.append(v)
-        return vals
+class EngineError(RuntimeError):
+    """The engine cannot start (e.g. no scheduler at the address): one line."""
 
-    out: dict = {"runs": len(runs), "landed": sum(1 for r in runs if r["landed"])}
-    rms = col(("deviation_m", "rms_3d"))
-    if rms:
-        out["rms_3d"] = {"mean": statistics.fmean(rms), "median": statistics.median(rms), "max": max(rms),
-                         "stdev": statistics.stdev(rms) if len(rms) > 1 else 0.0}
-    for i, axis in enumerate("xyz"):
-        v = [r["deviation_m"]["max_abs"][i] for r in runs if r["deviation_m"]["max_abs"][i] is not None]
-        if v:
-            out[f"max_abs_{axis}"] = {"median": statistics.median(v), "max": max(v)}
-    rec = col(("recovery_time_s",))
-    out["recovery_time_s"] = {"median": statistics.median(rec), "max": max(rec)} if rec else None
-    return out
+
+def fly_one(plan: str, wind: str, controller: str, seed: int, params: dict, sensors: str = "ideal") -> dict:
+    """One headless flight as a campaign flies it (the reference for a batch's results)."""
+    return fly_single(FlightSpec(plan=str(Path(plan).resolve()), wind=wind, controller=controller,
+                                 params=dict(params), sensors=sensors), seed)
+
+
+def default_batch_size(pending: int, workers: int) -> int:
+    """Enough batches to keep every worker busy to the end and show progress, few enough to pay a batch's
+    set-up rarely: pending / (workers x BATCHES_PER_WORKER), at most MAX_DEFAULT_BATCH."""
+    return max(1, min(MAX_DEFAULT_BATCH, math.ceil(pending / (max(1, workers) * BATCHES_PER_WORKER))))
+
+
+def _wind_spec(wind: str) -> str:
+    """A wind file by absolute path (a worker of an existing cluster may run elsewhere in the tree)."""
+    from sitl.wind.config import BUILTIN_SCENARIOS
+
+    if wind not in BUILTIN_SCENARIOS and wind not in ("", "none") and Path(wind).is_file():
+        return str(Path(wind).resolve())
+    return wind
+
+
+def _open_client(workers: int, scheduler: str | None):
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="15s")
+        except (OSError, ValueError) as exc:  # TimeoutError is an OSError
+            raise EngineError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__})") from None
+        return client, None, max(1, sum(client.nthreads().values()))
+    # a worker that dies fails its task at once (no silent re-runs of a batch); campaign.py retries it
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    return Client(cluster), cluster, workers
+
+
+def _run_batches(client, spec: FlightSpec, batches: list[list[int]], batch_fn: Callable,
+                 on_records: Callable[[list[dict]], None]) -> None:
+    """Submit every batch, hand each one's records over as it returns; a lost batch is split into single
+    seeds once, and a single seed lost again is recorded as LOST."""
+    from dask.distributed import as_completed
+
+    owner: dict = {}
+
+    def submit(seeds: list[int]):
+        fut = client.submit(batch_fn, spec, seeds, pure=False)
+        owner[fut] = seeds
+        return fut
+
+    queue = as_completed([submit(b) for b in batches])
+    for fut in queue:
+        seeds = owner.pop(fut)
+        try:
+            records = fut.result()
+        except Exception as exc:  # the worker died (KilledWorker) or the task could not run there
+            if len(seeds) > 1:
+                for s in seeds:
+                    queue.add(submit([s]))
+                continue
+            kind = LOST if type(exc).__name__ == "KilledWorker" else type(exc).__name__
+            text = str(exc).strip().splitlines()
+            records = [{"seed": seeds[0], "error": {"type": kind, "message": text[0] if text else kind}}]
+        got = {r["seed"] for r in records}
+        records += [{"seed": s, "error": {"type": LOST, "message": "no record returned"}}
+                    for s in seeds if s not in got]
+        on_records(records)
 
 
 def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int = 2,
-                 scheduler: str | None = None, params: dict | None = None, first_seed: int = 1) -> dict:
-    from dask.distributed import Client, LocalCluster
+                 scheduler: str | None = None, params: dict | None = None, first_seed: int = 1, *,
+                 out: str | Path | None = None, batch_size: int | None = None, resume: bool = False,
+                 sensors: str = "ideal", core: str | None = None, progress: bool | None = None,
+                 batch_fn: Callable = fly_batch) -> dict:
+    """Fly seeds first_seed .. first_seed + runs - 1; returns campaign.json's content (also written to `out`).
 
+    progress: None = on stderr (bar on a TTY), False = silent. `batch_fn(spec, seeds) -> records` is the
+    task (tests wrap it to inject faults)."""
+    from sitl.campaign_progress import CampaignProgress
+
+    spec = FlightSpec(plan=str(Path(plan).resolve()), wind=_wind_spec(wind), controller=controller,
+                      params=dict(params or {}), sensors=sensors, core=core)
     seeds = list(range(first_seed, first_seed + runs))
-    plan = str(Path(plan).resolve())
-    if scheduler:
-        client = Client(scheduler)
-        cluster = None
+    store = CampaignStore(out)
+    ident = identity(spec)
+    if resume:
+        store.resume(ident)
     else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-        client = Client(cluster)
-    try:
-        futures = [client.submit(fly_one, plan, wind, controller, s, params or {}, pure=True) for s in seeds]
-        results = client.gather(futures)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-    return {"runs": results, "aggregate": aggregate(results)}
+        store.start(ident)
+    todo = store.pending(seeds)
+    if todo:
+        client, cluster, n_workers = _open_client(workers, scheduler)
+        size = batch_size or default_batch_size(len(todo), n_workers)
+        batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+        bar = CampaignProgress(len(seeds), len(seeds) - len(todo)) if progress is not False else None
+
+        def on_records(records: list[dict]) -> None:
+            store.append(records)
+            if bar is not None:
+                bar.batch(records)
+
+        try:
+            _run_batches(client, spec, batches, batch_fn, on_records)
+        finally:
+            if bar is not None:
+                bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return store.write_summary(seeds)
 
 
 def add_campaign_subparser(subparsers):
@@ -86,25 +155,47 @@ def add_campaign_subparser(subparsers):
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--params", metavar="FILE")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--batch-size", type=int, default=None, metavar="B",
+                   help="seeds per task, flown in one worker process (default: pending flights / "
+                        f"(workers x {BATCHES_PER_WORKER}), at most {MAX_DEFAULT_BATCH})")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the campaign recorded in --out DIR/runs.jsonl: fly only the seeds not recorded")
+    p.add_argument("--sensors", default="ideal", choices=["ideal", "realistic"],
+                   help="ideal: the true state (the paper's assumption; default); realistic: sensor models + EKF")
+    p.add_argument("--core", choices=["python", "numba"], default=None,
+                   help="dynamics core in the workers (default $SITL_CORE or python)")
     return p
 
 
 def run_campaign_command(args) -> int:
-    from sitl.cli import CliError, load_params, load_plan, make_wind
+    from sitl.cli import EXIT_FLIGHT, CliError, load_params, load_plan, make_wind
 
     load_plan(args.plan)  # refuse a bad plan or wind here, with one line, before any worker starts
     make_wind(args.wind, 0)
     if args.runs < 1 or args.workers < 1:
         raise CliError("--runs and --workers must be at least 1", 2)
-    params = load_params(args)
-    result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,
-                          params, args.first_seed)
+    if args.batch_size is not None and args.batch_size < 1:
+        raise CliError(f"--batch-size {args.batch_size}: must be at least 1", 2)
+    if args.first_seed < 0:
+        raise CliError(f"--first-seed {args.first_seed}: must be non-negative", 2)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "campaign.json").write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out}: not a directory")
+    params = load_params(args)
+    try:
+        result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,
+                              params, args.first_seed, out=out, batch_size=args.batch_size, resume=args.resume,
+                              sensors=args.sensors, core=args.core)
+    except StoreError as exc:
+        raise CliError(f"--resume: {exc}") from None
+    except EngineError as exc:
+        raise CliError(str(exc)) from None
+    except OSError as exc:
+        raise CliError(f"--out {out}: {exc.strerror or exc}") from None
     agg = result["aggregate"]
     rms = agg.get("rms_3d") or {}
+    failed = f", {agg['failed']} FAILED" if agg["failed"] else ""
     print(f"{args.runs} flights of {Path(args.plan).name} ({args.wind}, {args.controller}): "
-          f"{agg['landed']} landed, rms_3d median {rms.get('median', float('nan')):.4f} m, "
+          f"{agg['landed']} landed{failed}, rms_3d median {rms.get('median', float('nan')):.4f} m, "
           f"max {rms.get('max', float('nan')):.4f} m -> {out / 'campaign.json'}")
-    return 0
+    return EXIT_FLIGHT if agg["failed"] else 0

@@ -1,0 +1,113 @@
+"""The worker side of `sitl campaign`: one task flies a batch of seeds in one worker process.
+
+A flight is a pure function of (plan, wind, controller, sensors, parameters, seed): `FlightSpec` holds all of
+it but the seed, so a batch is `(spec, [seed, ...])` and its results equal the same seeds flown one at a time
+(tests/test_campaign_batch.py). What the flights of a batch share is paid once per batch: the plan parsed and
+validated, the parameter table; what a worker process shares is paid once per process and kept between batches
+(imports, OSQP, numba's compiled kernels loaded from their disk cache, `--core numba`).
+
+`fly_batch` is the one place that decides how a batch's flights are stepped. Today each flight runs through
+`Simulation` / `fly_headless` (the reference loop, or the compiled core when `spec.core` selects it and it
+covers the configuration: it falls back by itself otherwise). A lockstep driver that steps many flights
+together (arrays over flights, or one compiled loop over flights) takes the same `(spec, seeds)` and returns
+the same records, so the campaign engine, its store and its tests do not change when it lands.
+
+A record is `{"seed": s, "metrics": {...}}` or, for a flight that raised, `{"seed": s, "error": {"type":
+"ValueError", "message": "first line"}}`: one flight's failure never takes the rest of its batch.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# metrics fields measured on the wall clock: they differ between two runs of the same flight
+WALL_FIELDS = ("wall_time_s", "real_time_factor")
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    """Everything a campaign's flights share; with a seed it is one flight."""
+
+    plan: str  # absolute path of the .plan / .waypoints file
+    wind: str = "none"
+    controller: str = "pid-mpc"
+    params: dict = field(default_factory=dict)
+    sensors: str = "ideal"  # the paper's assumption; `--sensors realistic` adds the sensor models and EKF
+    core: str | None = None  # None: $SITL_CORE or python (SimConfig's default)
+    dt_s: float = 0.001
+
+    @property
+    def mission_name(self) -> str:
+        return Path(self.plan).name
+
+
+class _Prepared:
+    """What a batch pays once: the parsed plan (deep-copied per flight: a flight may not see another's state)."""
+
+    def __init__(self, spec: FlightSpec) -> None:
+        from autopilot.mission.qgc import load_mission
+
+        self.spec = spec
+        self.mission = load_mission(spec.plan)
+
+    def fly(self, seed: int) -> dict:
+        from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics
+
+        s = self.spec
+        params = dict(s.params)
+        if s.controller == "pid":
+            params.setdefault("CTRL_TYPE", 0)  # as `sitl fly` does
+        cfg = SimConfig(mission=copy.deepcopy(self.mission), wind=s.wind, controller=s.controller, seed=seed,
+                        dt_s=s.dt_s, params=params, mission_name=s.mission_name, sensors=s.sensors)
+        if s.core:
+            cfg.core = s.core
+        sim = Simulation(cfg)
+        col = SampleCollector()
+        sim.sinks.append(col)
+        wall = fly_headless(sim)
+        return run_metrics(sim, col, wall, s.mission_name)
+
+
+def error_record(seed: int, exc: BaseException) -> dict:
+    text = str(exc).strip()
+    return {"seed": seed, "error": {"type": type(exc).__name__,
+                                    "message": text.splitlines()[0] if text else type(exc).__name__}}
+
+
+def fly_batch(spec: FlightSpec, seeds: list[int], fly: Callable[[FlightSpec, int], dict] | None = None) -> list[dict]:
+    """Fly `seeds` one after the other in this process; one record per seed, in the order given.
+
+    `fly(spec, seed) -> metrics` replaces the flight (tests inject faults with it); by default the batch's
+    shared set-up (`_Prepared`) is built once and flies every seed."""
+    records: list[dict] = []
+    prepared: _Prepared | None = None
+    for seed in seeds:
+        try:
+            if fly is not None:
+                metrics = fly(spec, seed)
+            else:
+                if prepared is None:
+                    prepared = _Prepared(spec)
+                metrics = prepared.fly(seed)
+            records.append({"seed": seed, "metrics": metrics})
+        except Exception as exc:  # a flight that raises is recorded; the batch goes on
+            records.append(error_record(seed, exc))
+    return records
+
+
+def fly_single(spec: FlightSpec, seed: int) -> dict:
+    """One flight, nothing shared: the reference a batch is compared with."""
+    return _Prepared(spec).fly(seed)
+
+
+def deterministic_view(metrics: dict) -> dict:
+    """The metrics less what the wall clock measured (WALL_FIELDS, the MPC's solve times): equal for equal
+    flights, so a resumed or remote campaign can be compared with an uninterrupted local one."""
+    out = {k: v for k, v in metrics.items() if k not in WALL_FIELDS}
+    if isinstance(out.get("mpc"), dict):
+        out["mpc"] = {k: v for k, v in out["mpc"].items() if k != "solve_time_ms"}
+    return out
+
