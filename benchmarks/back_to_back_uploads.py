@@ -53,7 +53,7 @@ async def uploads(url: str, seed: int) -> list[str]:
             try:
                 await call(items)
             except MissionRawError as exc:
-                failed.append(f"{name}: {exc}")
+                failed.append(f"{name}: {str(exc).split(';')[0]}")  # the result, without the items
     return failed
 
 

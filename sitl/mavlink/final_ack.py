@@ -65,7 +65,7 @@ class Finished:
         old upload, send the ACK again. A last item re-sent before any probe is a sender's own retry (PX4
         answers it with the ACK too)."""
         gaps = getattr(msg, "rx_gaps", None)
-        if (as_item and self.probes == 0) or (gaps is not None and gaps == self.gaps):
+        if (as_item and self.probes == 0) or (gaps is not None and self.gaps is not None and gaps == self.gaps):
             self.wall = now
             return True
         self.gaps = gaps  # something of the sender's was lost since the reference: maybe a new upload's COUNT

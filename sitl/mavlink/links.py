@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import development as mavlink  # noqa: E402
 
 UDP_MAX = 65535
 CLIENT_TIMEOUT_S = 10.0
+MAX_SENDERS = 1024  # (sysid, compid) pairs whose packet sequence numbers a link follows
 MAV_SYS_ID = 1
 MAV_COMP_ID = 1
 
@@ -244,6 +245,8 @@ class Link:
         key = (m.get_srcSystem(), m.get_srcComponent())
         seq = m.get_seq()
         last = self._rx_seq.get(key)
+        if last is None and len(self._rx_seq) >= MAX_SENDERS:
+            return  # hostile frames with made-up sender ids fill no memory; an untracked sender gets no stamp
         if last is not None and seq != last and seq != (last + 1) & 0xFF:  # the same number again: a duplicate
             self._rx_gaps[key] = self._rx_gaps.get(key, 0) + 1
         self._rx_seq[key] = seq
