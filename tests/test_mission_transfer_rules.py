@@ -174,6 +174,26 @@ def test_a_next_upload_of_the_same_type_whose_count_was_lost_is_not_harmed(gcs):
     assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in second]
 
 
+def test_no_second_ack_for_a_duplicated_frame_or_a_copy_that_answers_the_vehicles_own_request(gcs):
+    """MAVSDK starts its next upload as soon as it has the ACK; a second ACK would end that one. Neither the same
+    frame twice (a duplicating link) nor a copy of the last item sent for a re-request that crossed it is a sign
+    that the ACK was lost."""
+    its = items(3)
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(its), 0))
+    for s in range(2):
+        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s)
+        gcs.send(its[s])
+    assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 2)
+    assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 2)  # the vehicle asked twice: two answers
+    frame = bytes(its[2].pack(gcs.mav))
+    gcs.mav.seq = (gcs.mav.seq + 1) % 256  # pack() alone does not advance it
+    gcs.send_raw(frame)
+    gcs.send_raw(frame)  # the same frame again (duplicated on the way)
+    gcs.send(its[2])  # the answer to the second request
+    seen = requests_until(gcs, 0.2)
+    assert [m.type for m in seen if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ACCEPTED]  # once
+
+
 def test_no_ack_to_a_sender_that_never_asked(gcs):
     its = items(3)
     upload(gcs, its)  # the sender has its ACK and stays idle: it never answers

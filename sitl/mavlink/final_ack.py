@@ -20,11 +20,18 @@ probing), no COUNT was sent: it is the old upload, and the ACK is sent again. Ot
 would end a new MAVSDK upload with PROTOCOL_ERROR), the answer becomes the new reference, and the vehicle stays
 quiet for longer than the sender's timeout (each probe refreshes it), so that a new upload re-sends its COUNT;
 then it probes again. An answer of another mission type means the sender has moved on: probing stops.
+
+Never a second ACK without a sign that the first was lost: MAVSDK starts a next upload as soon as it has the
+ACK, and any ACK that reaches that upload before its first request ends it (PROTOCOL_ERROR). So a copy of the last
+item that may answer one of the vehicle's own requests for it (as many copies as requests: a re-request that
+crossed the item), a duplicated datagram (the same packet sequence number), and an answer that may be to a
+question sent before the last ACK, are not taken as signs; after an ACK sent again the next question waits
+REACK_WAIT_S.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from sitl.mavlink.links import mavlink as M
 
@@ -32,6 +39,7 @@ PROBES = 8  # MISSION_REQUESTs for the last item after the final ACK
 PROBE_S = 0.24  # between them (each refreshes MAVSDK's 0.5 s timeout, so an old upload never times out meanwhile)
 QUIET_ACK_S = 1.0  # after an ambiguous MAVSDK answer: > its 0.5 s timeout (DEFAULT_TIMEOUT_S) + a round trip
 QUIET_ITEM_S = 2.0  # after an ambiguous item answer: > QGroundControl's 1.5 s ack timeout (it then re-sends COUNT)
+REACK_WAIT_S = 0.5  # after an ACK sent again: the next question (answers before it are to older questions)
 
 
 @dataclass
@@ -46,8 +54,12 @@ class Finished:
     result: int
     wall: float  # the last ACK or probe sent
     gaps: int | None  # the sender's rx_gaps on the reference message (its last item, then its last answer)
+    int_requests: int = 1  # MISSION_REQUEST_INTs the vehicle sent for the last item: each may draw a copy
+    item_seqs: set = field(default_factory=set)  # packet sequence numbers of the last item's copies received
     probes: int = 0
     quiet_until: float = 0.0
+    asking: bool = False  # a probe went out after the last ACK: only answers after it count
+    answer_seq: int | None = None  # packet sequence number of the last answer (a duplicated datagram repeats it)
 
     def ack_msg(self):
         return M.MAVLink_mission_ack_message(self.sysid, self.compid, self.result, self.mission_type)
@@ -58,16 +70,35 @@ class Finished:
     def probe_msg(self, now: float):
         self.probes += 1
         self.wall = now
+        self.asking = True
         return M.MAVLink_mission_request_message(self.sysid, self.compid, self.count - 1, self.mission_type)
 
     def answered(self, msg, now: float, as_item: bool) -> bool:
-        """The sender answered (the last item again, or MAVSDK's UNSUPPORTED ACK of this type): True = it is the
-        old upload, send the ACK again. A last item re-sent before any probe is a sender's own retry (PX4
-        answers it with the ACK too)."""
+        """The sender sent the last item again, or MAVSDK's UNSUPPORTED ACK of this type: True = it is the old
+        upload still waiting, send the ACK again (and count that ACK as the last one sent)."""
+        seq = msg.get_seq()
+        if as_item:
+            if seq in self.item_seqs:
+                return False  # the same frame twice (a duplicated datagram): nothing new from the sender
+            self.item_seqs.add(seq)
+            if len(self.item_seqs) <= self.int_requests:
+                return False  # it answers one of our own (duplicate, crossed) requests: no sign of a lost ACK
+            if self.probes == 0:  # more copies than requests, before any question: the sender's own retry (PX4)
+                return self._acked(now)
+        elif seq == self.answer_seq:
+            return False  # a duplicated datagram
+        self.answer_seq = seq
+        if not self.asking:
+            return False  # an answer to a question sent before the last ACK: the sender may have it by now
         gaps = getattr(msg, "rx_gaps", None)
-        if (as_item and self.probes == 0) or (gaps is not None and self.gaps is not None and gaps == self.gaps):
-            self.wall = now
-            return True
+        if gaps is not None and self.gaps is not None and gaps == self.gaps:
+            return self._acked(now)
         self.gaps = gaps  # something of the sender's was lost since the reference: maybe a new upload's COUNT
         self.quiet_until = now + (QUIET_ITEM_S if as_item else QUIET_ACK_S)
         return False
+
+    def _acked(self, now: float) -> bool:
+        self.wall = now
+        self.asking = False
+        self.quiet_until = now + REACK_WAIT_S
+        return True

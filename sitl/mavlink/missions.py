@@ -84,6 +84,7 @@ class Upload:
     last_rx_wall: float = 0.0  # the sender last heard (a mission message of this transfer)
     retries: int = 0
     probed: bool = False  # the last re-request asked for next_seq - 1 (see MissionService.tick)
+    last_requests: int = 0  # MISSION_REQUEST_INTs sent for the last item
 
     @property
     def next_seq(self) -> int:
@@ -281,8 +282,12 @@ class MissionService:
             up.retries += 1
             self.rerequests += 1
         up.last_request_wall = now
-        self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, up.next_seq,
-                                                                  up.mission_type))
+        self._send_request(up, up.next_seq)
+
+    def _send_request(self, up: Upload, seq: int) -> None:
+        if seq == up.count - 1:
+            up.last_requests += 1  # each may draw a copy of the last item (final_ack.py)
+        self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq, up.mission_type))
 
     def _item(self, link, msg) -> None:
         up = self.upload
@@ -306,8 +311,7 @@ class MissionService:
             elif seq < up.next_seq - 1:
                 # the sender went back (it answered a stale request: MAVSDK then waits for exactly seq + 1 and
                 # ignores anything higher): ask for seq + 1 to walk it forward again
-                self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq + 1,
-                                                                          up.mission_type))
+                self._send_request(up, seq + 1)
             return
         if up.retries == 0:
             rtt = now - up.first_request_wall
@@ -339,7 +343,7 @@ class MissionService:
 
     def _final(self, up: Upload, result: int, now: float, last_msg) -> None:
         self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now,
-                                 getattr(last_msg, "rx_gaps", None))
+                                 getattr(last_msg, "rx_gaps", None), up.last_requests, {last_msg.get_seq()})
         self.s.send(up.link, self.finished.ack_msg())
 
     def _request(self, link, msg, as_int: bool) -> None:
@@ -400,8 +404,7 @@ class MissionService:
                 up.probed = True
                 up.last_request_wall = now
                 self.rerequests += 1
-                self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, up.next_seq - 1,
-                                                                          up.mission_type))
+                self._send_request(up, up.next_seq - 1)
             else:
                 self._request_next(now, first=False)
         fin = self.finished
