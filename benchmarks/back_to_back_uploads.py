@@ -1,6 +1,7 @@
 """Back-to-back MAVSDK uploads through a lossy link, over many link seeds (docs/links.md, "The final ACK").
 
-Per seed: a fresh `sitl run` with faults on its MAVSDK link (loss each way, 2 % duplication, 2 % reordering),
+Per seed: a fresh `sitl run` with faults on its MAVSDK link (loss each way, 2 % duplication and 2 % reordering
+unless --duplicate/--reorder say otherwise),
 then fence -> rally -> mission -> mission uploads with no pause between them (the vehicle's questions about
 each final ACK meet the next upload, sometimes one whose MISSION_COUNT was lost), each without user retry; the
 stored sets read over the clean link afterwards. Prints one line per seed and a JSON summary.
@@ -14,6 +15,7 @@ import argparse
 import asyncio
 import json
 import random
+import signal
 import sys
 import time
 from pathlib import Path
@@ -57,12 +59,29 @@ async def uploads(url: str, seed: int) -> list[str]:
     return failed
 
 
-def run_seed(seed: int, loss: float) -> dict:
+class Hung(Exception):
+    pass
+
+
+def _alarm(_signum, _frame):
+    raise Hung
+
+
+def run_seed(seed: int, loss: float, duplicate: float = 0.02, reorder: float = 0.02) -> dict:
     t0 = time.monotonic()
-    with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": loss, "duplicate": 0.02,
-                                                                         "reorder": 0.02},
+    with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": loss, "duplicate": duplicate,
+                                                                         "reorder": reorder},
                  link_seed=seed, link_faults_on="mavsdk", startup_timeout_s=60) as v:
-        failed = asyncio.run(asyncio.wait_for(uploads(v.mavsdk_url, seed), 180))
+        # a MAVSDK call that never returns (seen once on a loaded machine) must not hang the run: SIGALRM
+        signal.signal(signal.SIGALRM, _alarm)
+        signal.alarm(240)
+        try:
+            failed = asyncio.run(asyncio.wait_for(uploads(v.mavsdk_url, seed), 180))
+        except (Hung, asyncio.TimeoutError):
+            return {"seed": seed, "failed": ["hung: the MAVSDK uploads did not return within 180-240 s"],
+                    "wall_s": round(time.monotonic() - t0, 1)}
+        finally:
+            signal.alarm(0)
         clean = blt.CleanLink(v.pymavlink_url)
         try:
             stored = clean.stored()
@@ -79,16 +98,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--loss", type=float, default=0.1)
+    ap.add_argument("--duplicate", type=float, default=0.02)
+    ap.add_argument("--reorder", type=float, default=0.02)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     rows = []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        row = run_seed(seed, a.loss)
+        row = run_seed(seed, a.loss, a.duplicate, a.reorder)
         rows.append(row)
         print(f"seed {seed}: {'ok' if not row['failed'] else '; '.join(row['failed'])} ({row['wall_s']} s)",
               flush=True)
     bad = [r for r in rows if r["failed"]]
-    summary = {"loss": a.loss, "seeds": len(rows), "uploads": 4 * len(rows), "seeds_failed": len(bad),
+    summary = {"loss": a.loss, "duplicate": a.duplicate, "reorder": a.reorder, "seeds": len(rows),
+               "uploads": 4 * len(rows), "seeds_failed": len(bad),
                "uploads_failed": sum(len(r["failed"]) for r in bad), "rows": rows}
     print(json.dumps({k: v for k, v in summary.items() if k != "rows"}))
     if a.json:
