@@ -194,6 +194,19 @@ def test_no_second_ack_for_a_duplicated_frame_or_a_copy_that_answers_the_vehicle
     assert [m.type for m in seen if m.get_type() == "MISSION_ACK"] == [M.MAV_MISSION_ACCEPTED]  # once
 
 
+def test_a_copy_of_the_last_item_counts_only_after_a_question(gcs):
+    """A copy before any question may answer a request of ours the link duplicated (MAVSDK then sends the item
+    twice): no ACK for it; the same copy after a question is an answer (QGroundControl's): the ACK again."""
+    its = items(3)
+    upload(gcs, its)
+    gcs.send(its[2])
+    assert [m for m in requests_until(gcs, 0.15) if m.get_type() == "MISSION_ACK"] == []
+    probe(gcs, its)
+    gcs.send(its[2])
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
+
+
 def test_no_ack_to_a_sender_that_never_asked(gcs):
     its = items(3)
     upload(gcs, its)  # the sender has its ACK and stays idle: it never answers

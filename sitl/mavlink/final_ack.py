@@ -22,11 +22,11 @@ quiet for longer than the sender's timeout (each probe refreshes it), so that a 
 then it probes again. An answer of another mission type means the sender has moved on: probing stops.
 
 Never a second ACK without a sign that the first was lost: MAVSDK starts a next upload as soon as it has the
-ACK, and any ACK that reaches that upload before its first request ends it (PROTOCOL_ERROR). So a copy of the last
-item that may answer one of the vehicle's own requests for it (as many copies as requests: a re-request that
-crossed the item), a duplicated datagram (the same packet sequence number), and an answer that may be to a
-question sent before the last ACK, are not taken as signs; after an ACK sent again the next question waits
-REACK_WAIT_S.
+ACK, and any ACK that reaches that upload before its first request ends it (PROTOCOL_ERROR). Only an answer
+that follows a question sent after the last ACK is such a sign; not a copy of the last item before any question
+(it may answer a request of ours that crossed the item or that the link duplicated: MAVSDK then sends the item
+again), nor more copies than the vehicle's requests for it, nor the same frame twice (a duplicated datagram: the
+same packet sequence number); after an ACK sent again the next question waits REACK_WAIT_S.
 """
 
 from __future__ import annotations
@@ -75,7 +75,10 @@ class Finished:
 
     def answered(self, msg, now: float, as_item: bool) -> bool:
         """The sender sent the last item again, or MAVSDK's UNSUPPORTED ACK of this type: True = it is the old
-        upload still waiting, send the ACK again (and count that ACK as the last one sent)."""
+        upload still waiting, send the ACK again (and count that ACK as the last one sent). Only what comes after
+        a question sent after the last ACK counts: the question reached the sender after the ACK did, so an
+        answer says the ACK was lost; a copy of the item before that may answer a request of ours that the
+        link duplicated (MAVSDK then sends the item twice), which says nothing about the ACK."""
         seq = msg.get_seq()
         if as_item:
             if seq in self.item_seqs:
@@ -83,8 +86,6 @@ class Finished:
             self.item_seqs.add(seq)
             if len(self.item_seqs) <= self.int_requests:
                 return False  # it answers one of our own (duplicate, crossed) requests: no sign of a lost ACK
-            if self.probes == 0:  # more copies than requests, before any question: the sender's own retry (PX4)
-                return self._acked(now)
         elif seq == self.answer_seq:
             return False  # a duplicated datagram
         self.answer_seq = seq
