@@ -25,6 +25,7 @@ from autopilot.mission.model import AMSL_FRAMES, NAV_LAND, NAV_TAKEOFF, POSITION
 from autopilot.modes.descend import descend_ref
 from autopilot.modes.hooks import EXTRA_MODES, ModeHooks
 from autopilot.navigator import MissionNavigator, Touchdown, limits_from_params, plan_return
+from autopilot.stretch import StretchApi
 from autopilot.types import ControlOutput, RefSample, SensorReading, Vec3
 
 MODES = ("READY", "TAKEOFF", "HOLD", "MISSION", "RTL", "LAND", "POSCTL", "OFFBOARD", "DESCEND", *EXTRA_MODES)
@@ -48,7 +49,7 @@ def make_controller(name: str, params, airframe: Airframe | None = None) -> Cont
     raise ValueError(f"unknown controller {name!r} (pid | pid-mpc)")
 
 
-class Autopilot(GuidedApi, CommanderApi, ModeHooks):
+class Autopilot(GuidedApi, CommanderApi, ModeHooks, StretchApi):
     """Commander + navigator + controller, stepped by the flight loop at the control rate."""
 
     def __init__(self, params, home: tuple[float, float, float], controller: Controller,

@@ -48,6 +48,18 @@ class BatteryMonitor:
         soc = (1.0 - w) * self.soc + w * soc_v - used_mah / float(self.params["BAT1_CAPACITY"])
         self.soc = max(0.0, min(soc, self.coulomb_remaining))
 
+    def state(self) -> tuple:
+        """(voltage, current, consumed mAh, energy J, soc, initialized 0/1, time of the last reading or 0):
+        what `update` carries from one reading to the next (the compiled core steps it as an array)."""
+        return (self.voltage_v, self.current_a, self.consumed_mah, self.energy_j, self.soc,
+                1.0 if self._initialized else 0.0, self._last_t if self._last_t is not None else 0.0)
+
+    def set_state(self, v) -> None:
+        """The inverse of `state` (after a stretch stepped by the compiled core)."""
+        self.voltage_v, self.current_a, self.consumed_mah, self.energy_j, self.soc = (float(x) for x in v[:5])
+        self._initialized = v[5] != 0.0
+        self._last_t = float(v[6]) if self._initialized else None
+
     @property
     def soc_voltage_based(self) -> float:
         """State of charge from the load-compensated cell voltage (linear between empty and charged)."""

@@ -67,6 +67,24 @@ class Commander:
         dl = self.dl_lost and int(self.params["NAV_DLL_ACT"]) != 0
         return dl or self.battery.charge_state >= WARNING_CRITICAL or self.position_lost
 
+    # ------------------------------------------------------------------ compiled stretches (autopilot/stretch.py)
+    def stretch_inputs(self) -> tuple[bool, bool, float, int] | None:
+        """None if a failsafe timer could act in flight without a threshold the compiled core checks (a live
+        data link or offboard timer, a breach or lost position being handled); else (fence inert: no check can
+        ever act, failure detector armed, next fence check time, battery level already announced)."""
+        if (self.gcs_seen_t is not None and not self.dl_lost) or self.fence_breached or self.position_lost:
+            return None
+        p = self.params
+        inert = int(p["GF_ACTION"]) == 0 or (p["GF_MAX_HOR_DIST"] <= 0 and p["GF_MAX_VER_DIST"] <= 0
+                                             and not self.ap.mission.fence)
+        return inert, not self.fd_tripped, self._fence_next_t, self._bat_level
+
+    def stretch_done(self, fence_next_t: float) -> None:
+        """After a compiled stretch of control steps in flight, none of which tripped a check: the timers as
+        those steps left them."""
+        self._fence_next_t = fence_next_t
+        self._idle_since = self._pos_bad_since = self._fd_since = None
+
     # ------------------------------------------------------------------ the step
     def step(self, t: float, s: SensorReading) -> None:
         self._auto_disarm(t)

@@ -334,6 +334,27 @@ class MissionNavigator:
             self._reached(item)
 
     @property
+    def touchdown_timer_s(self) -> float | None:
+        """Since when the vehicle has been on the ground during a touchdown (None: it is not)."""
+        return self._ground_since
+
+    @touchdown_timer_s.setter
+    def touchdown_timer_s(self, t: float | None) -> None:
+        self._ground_since = t
+
+    def touchdown_timer_runs(self) -> bool:
+        """Whether `update` runs the touchdown timer now (the active element is a Touchdown, or a pending one
+        follows the active landing leg)."""
+        if not self.active:
+            return False
+        if isinstance(self.active[0], Touchdown):
+            return True
+        if self._pending_reach and not self.landed:
+            td = self._pending_reach[0][0]
+            return isinstance(td, Touchdown) and td is not self.active[0] and any(e is td for e in self.active)
+        return False
+
+    @property
     def current_seq(self) -> int:
         """The item being flown (MISSION_CURRENT.seq)."""
         if self._pending_reach:

@@ -102,6 +102,17 @@ class Battery:
             self.consumed_mah += current * dt / 3.6
             self.energy_j += power * dt
 
+    def state(self) -> tuple:
+        """(consumed mAh, energy J, current A, power W, voltage V, last update time, 1 if there was one):
+        what `update` carries between calls (the compiled core, sitl/dynamics/flight_kernel.py)."""
+        t = self._last_t
+        return (self.consumed_mah, self.energy_j, self.current_a, self.power_w, self.voltage_v,
+                0.0 if t is None else t, 0.0 if t is None else 1.0)
+
+    def set_state(self, v) -> None:
+        self.consumed_mah, self.energy_j, self.current_a, self.power_w, self.voltage_v = (float(x) for x in v[:5])
+        self._last_t = float(v[5]) if v[6] != 0.0 else None
+
     # ------------------------------------------------------------------ SampleSink
     def on_sample(self, s) -> None:
         self.update(s.t_s, s.rotor_radps)

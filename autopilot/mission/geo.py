@@ -55,6 +55,11 @@ class LocalFrame:
         alt = p / math.cos(lat) - nrad
         return (math.degrees(lat), math.degrees(math.atan2(y, x)), alt)
 
+    def geodetic_params(self) -> tuple[float, ...]:
+        """What `to_geodetic` uses, flat: the ECEF origin (3), the rotation row by row (9), then a, b, e'^2, e^2
+        (for compiled copies of it, autopilot/control/compiled.py)."""
+        return (*self._ecef0, *(v for row in self._rot for v in row), _A, _B, _EP2, _E2)
+
     def horizontal_enu(self, lat: float, lon: float) -> tuple[float, float]:
         """East, north of a point at home altitude (the altitude is taken from the item's frame)."""
         e, n, _ = pymap3d.geodetic2enu(lat, lon, self.alt0, self.lat0, self.lon0, self.alt0)

@@ -1,4 +1,5 @@
-"""The flight loop one control period at a time, with the compiled core (`--core numba`).
+"""The flight loop one control period at a time, with the compiled core (`--core numba`); where the whole
+flight software of a stretch is covered, many periods per call (sitl/dynamics/flight_kernel.py).
 
 `Simulation.step` (sitl/sim.py, the readable reference) calls the dynamics once per 1 ms physics step; here,
 when the core is compiled and the wind does not depend on the position, the physics steps between two
@@ -9,44 +10,28 @@ each physics step at its own time (before the call, since it does not read the p
 check after each step. The flight is therefore the reference's, step for step (tests/test_compiled_core.py
 compares whole flights).
 
-Dryden turbulence reads the altitude (sitl/wind/dryden.py), so a scenario with it, or a wind model this
-module does not know, keeps the reference loop.
+Dryden turbulence reads the altitude (sitl/wind/dryden.py), so a scenario with it, or any wind model that does
+not declare `position_free`, keeps the reference loop.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sitl.wind.base import NoWind
-from sitl.wind.models import (
-    Constant,
-    Fourier,
-    OneMinusCosine,
-    Pulse,
-    RandomSinusoid,
-    Scenario,
-    Sinusoid,
-    Step,
-)
-
-# wind components whose velocity is a function of time and mission stage only (they never read pos_m)
-POSITION_FREE = (Constant, Sinusoid, Pulse, Step, Fourier, OneMinusCosine, RandomSinusoid)
-
 
 def position_free(wind) -> bool:
-    """Whether the wind model's velocity does not depend on the position (known models only)."""
-    if type(wind) is NoWind:
-        return True
-    if type(wind) is Scenario:
-        return all(type(c) in POSITION_FREE for c in wind.components)
-    return False
+    """Whether the wind model declares that its velocity never reads the position (base default: no)."""
+    return bool(getattr(wind, "position_free", False))
 
 
 def period_stepper(sim):
     """`step_periods` if this simulation can use it (compiled core, position-free wind), else None."""
     if not hasattr(sim.quad, "run_period") or not position_free(sim.wind):
         return None
-    return step_periods
+    from sitl.dynamics.flight_kernel import flight_kernel_for
+
+    fk = flight_kernel_for(sim)
+    return fk.step if fk is not None else step_periods
 
 
 def step_periods(sim, n: int) -> None:

@@ -127,6 +127,17 @@ class CompiledQuadrotor:
         for _ in range(n):
             self.t_s += dt_s
 
+    def prepare(self, dt_s: float) -> int:
+        """Before a kernel steps the arrays s, a, pv directly (sitl/dynamics/flight_kernel.py): the motor-lag
+        factor for dt_s; returns the integrator's code."""
+        self._lag(dt_s)
+        return self._mode
+
+    def stepped(self, t_s: float) -> None:
+        """After such a kernel: the state arrays changed and the clock reads t_s."""
+        self._views = None
+        self.t_s = t_s
+
     def run_period(self, m: int, dt_s: float, rotor_cmd_radps: tuple[float, float, float, float], winds,
                    grounded) -> None:
         """m steps with the same commands, step j in the wind winds[j] (an m x 3 array); grounded[j] (an array

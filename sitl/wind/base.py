@@ -16,6 +16,7 @@ class WindModel(Protocol):
     """One wind component or a sum of them."""
 
     name: str
+    position_free: bool  # True: velocity_mps never reads pos_m (then series_mps evaluates many times at once)
 
     def velocity_mps(self, t_s: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         """Wind velocity at sim time t_s, position pos_m (ENU) while flying stage/leg `stage`."""
@@ -24,6 +25,12 @@ class WindModel(Protocol):
 
 class NoWind:
     name = "none"
+    position_free = True  # a model that never reads pos_m declares it (sitl/dynamics/period.py, flight_kernel.py)
+
+    def series_mps(self, t_s, stage: RefSample):
+        import numpy as np
+
+        return np.zeros((len(t_s), 3))
 
     def velocity_mps(self, t_s: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         return (0.0, 0.0, 0.0)

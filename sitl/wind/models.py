@@ -23,6 +23,9 @@ class Component:
     """Base class: window handling; subclasses implement ``_at(tau, duration, pos_m, stage)``."""
 
     __slots__ = ("name", "window")
+    # True when `_at` never reads pos_m: the wind of a stretch of flight is then a function of time and stage
+    # only and `series_mps` gives it for many times at once (subclasses that implement `_series` say so)
+    position_free = False
 
     def __init__(self, name: str, window: Window | None) -> None:
         self.name = name
@@ -37,12 +40,26 @@ class Component:
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         raise NotImplementedError
 
+    def series_mps(self, t_s: np.ndarray, stage: RefSample) -> np.ndarray:
+        """velocity_mps at each of the times t_s (n,) for one reference stage: (n, 3), element for element the
+        same arithmetic as the per-call path (position-free components only)."""
+        mask, tau, duration = self.window.span_series(t_s, stage)
+        out = np.zeros((len(t_s), 3))
+        if mask.any():
+            out[mask] = self._series(tau[mask], duration)
+        return out
+
+    def _series(self, tau: np.ndarray, duration: float) -> np.ndarray:
+        raise NotImplementedError
+
     def reset(self) -> None:
         """Forget any internal state (stateless components: nothing to do)."""
 
 
 class Constant(Component):
     """V_B = V0, the constant part of eq. 6."""
+
+    position_free = True
 
     __slots__ = ("v",)
 
@@ -53,9 +70,14 @@ class Constant(Component):
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         return self.v
 
+    def _series(self, tau, duration):
+        return np.broadcast_to(np.array(self.v), (len(tau), 3))
+
 
 class Sinusoid(Component):
     """Eq. 6 with fixed parameters: V_B(tau) = V0 + V_B sin(Omega tau + phase), per axis, one Omega."""
+
+    position_free = True
 
     __slots__ = ("mean", "amp", "omega", "phase")
 
@@ -72,6 +94,10 @@ class Sinusoid(Component):
         m, a = self.mean, self.amp
         return (m[0] + a[0] * s, m[1] + a[1] * s, m[2] + a[2] * s)
 
+    def _series(self, tau, duration):
+        s = np.sin(self.omega * tau + self.phase)
+        return np.array(self.mean) + np.array(self.amp) * s[:, None]
+
 
 class Pulse(Component):
     """Eq. 8: V_B = k1(tau) V0 with k1 = 1 for t0 <= tau < tf, else 0.
@@ -79,6 +105,8 @@ class Pulse(Component):
     Either explicit ``t0_s``/``tf_s`` (window-relative) or ``duty`` in (0, 1]: on during the first duty
     fraction of the window's planned duration (off if that duration is unknown).
     """
+
+    position_free = True
 
     __slots__ = ("v", "t0", "tf", "duty")
 
@@ -99,6 +127,17 @@ class Pulse(Component):
             return ZERO
         return self.v if tau < self.duty * duration else ZERO
 
+    def _series(self, tau, duration):
+        if self.duty is None:
+            on = (self.t0 <= tau) & (tau < self.tf)
+        elif self.duty >= 1.0:
+            on = np.ones(tau.shape, bool)
+        elif not known_duration(duration):
+            on = np.zeros(tau.shape, bool)
+        else:
+            on = tau < self.duty * duration
+        return np.where(on[:, None], np.array(self.v), 0.0)
+
 
 class Step(Component):
     """Eq. 9: V_B = k2(tau) V0 with k2 = 1 for tau >= onset, else 0.
@@ -106,6 +145,8 @@ class Step(Component):
     The onset is ``t0_s`` (window-relative), or with ``duty`` in (0, 1] it is (1 - duty) * duration, so the
     step is on for the last duty fraction of the window (duty 1: the whole window, as in Table IV).
     """
+
+    position_free = True
 
     __slots__ = ("v", "t0", "duty")
 
@@ -122,6 +163,15 @@ class Step(Component):
         if not known_duration(duration):
             return ZERO
         return self.v if tau >= (1.0 - self.duty) * duration else ZERO
+
+    def _series(self, tau, duration):
+        if self.duty is None or self.duty >= 1.0:
+            on = tau >= self.t0
+        elif not known_duration(duration):
+            on = np.zeros(tau.shape, bool)
+        else:
+            on = tau >= (1.0 - self.duty) * duration
+        return np.where(on[:, None], np.array(self.v), 0.0)
 
 
 def fourier_coefficients(duty: float, harmonics: int) -> tuple[float, list[float], list[float]]:
@@ -154,7 +204,9 @@ class Fourier(Component):
     one period at 256 N points and linearly interpolated (error below 1e-4 V0).
     """
 
-    __slots__ = ("v", "period", "duty_frac", "harmonics", "_tab", "_m")
+    position_free = True
+
+    __slots__ = ("v", "period", "duty_frac", "harmonics", "_tab", "_m", "_tab_a")
 
     def __init__(self, velocity_mps: Vec3, period_s: float, duty: float, harmonics: int = 25,
                  window: Window | None = None) -> None:
@@ -166,6 +218,7 @@ class Fourier(Component):
         m = max(256 * self.harmonics, 1024)
         tab = fourier_series(np.arange(m + 1) / m, self.duty_frac, self.harmonics)
         self._tab = [float(x) for x in tab]
+        self._tab_a = tab
         self._m = m
 
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
@@ -176,6 +229,13 @@ class Fourier(Component):
         v = self.v
         return (v[0] * g, v[1] * g, v[2] * g)
 
+    def _series(self, tau, duration):
+        x = (tau / self.period) % 1.0 * self._m
+        i = x.astype(np.int64)
+        tab = self._tab_a
+        g = tab[i] + (x - i) * (tab[i + 1] - tab[i])
+        return np.array(self.v) * g[:, None]
+
 
 class OneMinusCosine(Component):
     """Discrete gust: V = Vm/2 (1 - cos(pi s / d)) for 0 <= s < d (build-up length d, s = tau - t0), then Vm.
@@ -184,6 +244,8 @@ class OneMinusCosine(Component):
     ``hold_s`` given it holds Vm for hold_s and returns the same way, V = Vm/2 (1 + cos(pi r / d)) over d,
     then zero; hold_s = 0 gives the full "1-cosine" bump of length 2 d.
     """
+
+    position_free = True
 
     __slots__ = ("v", "length", "t0", "hold")
 
@@ -212,6 +274,16 @@ class OneMinusCosine(Component):
         v = self.v
         return (v[0] * g, v[1] * g, v[2] * g)
 
+    def _series(self, tau, duration):
+        s, d = tau - self.t0, self.length
+        r = s - d - self.hold
+        g = np.where(s < 0.0, 0.0, np.where(s < d, 0.5 * (1.0 - np.cos(math.pi * s / d)), np.where(
+            s < d + self.hold, 1.0, np.where(r >= d, 0.0, 0.5 * (1.0 + np.cos(math.pi * r / d))))))
+        hold = (s >= d) & (s < d + self.hold)  # exactly V there (the reference returns it unscaled)
+        out = np.array(self.v) * g[:, None]
+        out[hold] = self.v
+        return out
+
 
 class RandomSinusoid(Component):
     """Eq. 6-7: V_B(tau) = V0 + s_k A_k sin(Omega_k (tau - tau_k)) on the k-th interval [tau_k, tau_k+1).
@@ -226,8 +298,10 @@ class RandomSinusoid(Component):
     seed only, never on how often or how finely it is sampled.
     """
 
+    position_free = True
+
     __slots__ = ("mean", "amp_mean", "amp_sigma", "interval", "freq", "clip", "_rng", "_seed_rng",
-                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i")
+                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_arrays")
 
     BLOCK = 256
 
@@ -253,6 +327,7 @@ class RandomSinusoid(Component):
         self._signs: list[float] = []
         self._omegas: list[float] = []
         self._i = 0
+        self._arrays = (0, None, None, None)
         self._extend()
 
     def _extend(self) -> None:
@@ -306,6 +381,21 @@ class RandomSinusoid(Component):
             v2 = l2 if v2 < l2 else (h2 if v2 > h2 else v2)
         return (v0, v1, v2)
 
+    def _series(self, tau, duration):
+        while self._starts[-1] <= tau.max():
+            self._extend()
+        if self._arrays[0] != len(self._starts):
+            self._arrays = (len(self._starts), np.array(self._starts), np.array(self._omegas), np.array(self._amps))
+        _, starts, omegas, amps = self._arrays
+        i = np.searchsorted(starts, tau, side="right") - 1
+        s = np.sin(omegas[i] * (tau - starts[i]))
+        v = np.array(self.mean) + amps[i] * s[:, None]
+        if self.clip is not None:
+            lo, hi = np.array([c[0] for c in self.clip]), np.array([c[1] for c in self.clip])
+            v = np.where(v < lo, lo, np.where(v > hi, hi, v))
+        self._i = int(i[-1])
+        return v
+
 
 class Scenario:
     """A named sum of components: what load_wind returns (implements the WindModel protocol)."""
@@ -334,6 +424,24 @@ class Scenario:
             vy += b
             vz += d
         return (vx, vy, vz)
+
+    @property
+    def position_free(self) -> bool:
+        return all(c.position_free for c in self.components)
+
+    def series_mps(self, t_s: np.ndarray, stage: RefSample) -> np.ndarray:
+        """velocity_mps at each of the times t_s for one reference stage (position-free components only)."""
+        key = (stage.stage, stage.leg)
+        comps = self._cache.get(key)
+        if comps is None:
+            comps = tuple(c for c in self.components if c.window.may_open(stage.stage, stage.leg))
+            self._cache[key] = comps
+        if len(comps) == 1:
+            return comps[0].series_mps(t_s, stage)
+        out = np.zeros((len(t_s), 3))
+        for c in comps:
+            out += c.series_mps(t_s, stage)
+        return out
 
     def reset(self) -> None:
         """Restart every stateful component from its seed (same wind again from t = 0)."""

@@ -94,6 +94,24 @@ class Window:
             return None
         return (t_s - self.start_s, self.end_s - self.start_s)
 
+    def span_series(self, t_s, stage: RefSample):
+        """`span` over an array of times: (open mask, tau array, duration), the same arithmetic per element."""
+        import numpy as np
+
+        k = self.kind
+        if k == ALWAYS:
+            return np.ones(t_s.shape, bool), t_s, math.inf
+        if k == STAGE or k == LEG:
+            if (k == STAGE and stage.stage != self.stage_name) or (k == LEG and stage.leg != self.leg):
+                return np.zeros(t_s.shape, bool), t_s, 0.0
+            d = stage.leg_duration_s if k == LEG else 0.0
+            if d > 0.0:
+                tau = t_s - stage.leg_t0_s
+            else:
+                tau, d = t_s - stage.stage_t0_s, stage.stage_duration_s
+            return tau >= 0.0, tau, d
+        return (t_s >= self.start_s) & (t_s < self.end_s), t_s - self.start_s, self.end_s - self.start_s
+
     def may_open(self, stage_name: str, leg: int) -> bool:
         """False if the window cannot be open while flying (stage_name, leg); lets a sum skip components."""
         if self.kind == STAGE:

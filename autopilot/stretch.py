@@ -1,0 +1,63 @@
+"""The Autopilot's side of a compiled stretch (a mixin of `autopilot.autopilot.Autopilot`).
+
+A compiled stretch (sitl/dynamics/flight_kernel.py, kernels in autopilot/control/compiled.py) steps many control
+periods of a mission flight in one call. That is only the reference's flight while every per-step decision of
+the flight software would leave its state as it is, or change it only in the ways the kernels reproduce:
+
+- land detector: its ground timer is kept by the kernel, which stops before a landing or a lift-off would be
+  confirmed; landed with the reference not above the vehicle it idles the rotors as the reference does, and
+  stops before the auto-disarm (COM_DISARM_LAND) would act;
+- commander: no auto-disarm (flying), no live data-link or offboard timer, no fence breach being handled and a
+  fence that cannot act (else the kernel stops at each 0.1 s fence check), position valid (ideal sensing);
+  the battery level and the failure detector's thresholds are checked by the kernel, which stops before the
+  step at which either would act;
+- navigator: the active element is a Segment, a Hold or a Touchdown and its end not reached (the kernel stops
+  at its end: waypoint acceptance, the next leg and every stage change stay the reference's); its touchdown
+  timer is kept by the kernel, which stops before it would confirm the landing;
+- mode MISSION with no ROI, the PID controller (pid-mpc keeps the per-step loop for now).
+
+`stretch_element` says whether this holds now and returns the element; `stretch_end` leaves the state as the
+reference's last control step of the stretch would have.
+"""
+
+from __future__ import annotations
+
+from autopilot.control.pid import PidCascade
+from autopilot.guidance.segments import Hold, Segment
+from autopilot.navigator import Touchdown
+from autopilot.types import ControlOutput, RefSample, SensorReading
+
+
+class StretchApi:
+    def stretch_element(self):
+        """(element, commander inputs, timers) if a compiled stretch may fly from this control step, else None.
+        timers: the land detector's ground time, whether the navigator's touchdown timer runs, its start, and
+        whether the navigator has landed."""
+        if not (self.armed and self.mode == "MISSION"):
+            return None
+        nav = self.nav
+        if nav is None or self.roi is not None or type(self.controller) is not PidCascade:
+            return None
+        if nav.finished != self.mission_finished or not nav.active:
+            return None
+        el = nav.active[0]
+        if type(el) not in (Segment, Hold, Touchdown):
+            return None
+        checks = self.commander.stretch_inputs()
+        if checks is None:
+            return None
+        return el, checks, (self._ground_t, nav.touchdown_timer_runs(), nav.touchdown_timer_s, nav.landed)
+
+    def stretch_end(self, t_s: float, reading: SensorReading, ref: RefSample, out: ControlOutput,
+                    fence_next_t: float, ground_t: float | None, touchdown_since: float | None,
+                    idle_on_ground: bool) -> None:
+        """The state after a compiled stretch whose last control step ran at t_s on `reading`."""
+        self.t_s = t_s
+        self.last_reading = reading
+        self._ground_t = ground_t
+        if self.nav.touchdown_timer_runs():
+            self.nav.touchdown_timer_s = touchdown_since
+        self.idle_on_ground = idle_on_ground
+        self.last_ref = self.nav.last_ref = ref
+        self.last_out = out
+        self.commander.stretch_done(fence_next_t)

@@ -1,0 +1,382 @@
+"""The compiled flight core: many control periods of a headless flight in one numba call (`--core numba`).
+
+Per physics step, exactly as `Simulation.step` (sitl/sim.py, the reference) does it: at a control step the ideal
+sensor reading (the true state, as sitl/sensors/ideal.py hands it over), the guidance sample (eq. 18-19), the PID
+cascade (eq. 13) and the mixer (autopilot/control/compiled.py: the flight software's kernels); at a sample step
+the world's battery (sitl/battery.py), the flight software's battery estimate and one sample row; then the wind
+of that step (evaluated for the whole stretch beforehand: the wind model declares `position_free`) and the
+dynamics (eq. 1-5, sitl/dynamics/kernels.py). The kernel returns to Python whenever the reference's discrete
+logic must decide (autopilot/stretch.py lists it: the end of the guidance element, i.e. waypoint acceptance and
+every stage or mode change; ground contact, i.e. touchdown and the land detector; a battery level or the
+failure detector about to act; a fault due; a fence check that could act; the end of the window asked for), and
+the reference then takes that step. Samples go to the sinks as the reference's FlightSample objects.
+
+What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: realistic
+sensors or ideal ones with noise, pid-mpc, wind that reads the position (Dryden), a live MAVLink link, other
+modes. tests/test_flight_kernel.py holds whole flights equal to the reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from autopilot.autopilot import IDLE_RADPS, LAND_CONFIRM_S
+from autopilot.commander import FENCE_CHECK_S
+from autopilot.control import compiled as C
+from autopilot.control.compiled import PS_N
+from autopilot.control.pid import PidCascade
+from autopilot.estimation.ekf import PassThroughEstimator
+from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
+from autopilot.types import ControlOutput, SensorReading
+from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
+from sitl.dynamics.kernels import quad_step
+from sitl.sample import FlightSample
+from sitl.sensors.ideal import SensorModel
+
+MAX_STRETCH = 4000  # physics steps per call at most (buffers)
+NS = 56  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
+# ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
+# rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55
+RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
+CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll limit 4, fd pitch on 5,
+# pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
+# last control time 12, samples wanted 13, landed 14, land-detector ground time 15 (NaN: none), navigator
+# touchdown timer running 16, its start 17 (NaN: none), navigator landed 18, LAND_CONFIRM_S 19,
+# LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
+# COM_DISARM_LAND 24, idle rotor speed 25
+(EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
+ EXIT_TOUCHDOWN) = range(8)
+BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
+# cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
+
+
+@njit(cache=True)
+def battery_update(bw, t, w0, w1, w2, w3):
+    """sitl.battery.Battery.update in place on bw."""
+    dt = 0.0 if bw[6] == 0.0 else t - bw[5]
+    bw[5], bw[6] = t, 1.0
+    km = bw[7]
+    shaft = 0.0
+    for w in (w0, w1, w2, w3):
+        aw = abs(w)
+        shaft += km * aw * aw * aw
+    power = shaft / EFFICIENCY + AVIONICS_W
+    n = bw[8]
+    rem = 1.0 - bw[0] / bw[11]
+    rem = rem if rem > 0.0 else 0.0
+    soc = 0.0 if 0.0 > rem else rem
+    soc = 1.0 if 1.0 < soc else soc
+    vc, ve = bw[9], bw[10]
+    ocv = (ve + (vc - ve) * (1.0 - math.pow(1.0 - soc, bw[13]))) * n
+    r = CELL_RESISTANCE_OHM * n
+    disc = ocv * ocv - 4.0 * r * power
+    current = (ocv - math.sqrt(disc)) / (2.0 * r) if disc > 0 else ocv / (2.0 * r)
+    bw[2], bw[3] = current, power
+    if bw[12] != 0.0:
+        ocv = ve * n
+    bw[4] = ocv - current * r
+    if dt > 0:
+        bw[0] += current * dt / 3.6
+        bw[1] += power * dt
+
+
+@njit(cache=True)
+def _read(s, a, clock, rd):
+    for i in range(13):
+        rd[i if i < 10 else i + 3] = s[i]
+    C.quat_to_euler(s[6], s[7], s[8], s[9], rd, 10)
+    rd[16], rd[17], rd[18] = a[3], a[4], a[5]
+    rd[19] = a[10]
+    rd[20] = clock[0]
+
+
+@njit(cache=True)
+def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
+                ref, bw, bm, ck, winds, wind_last, smp, geo):
+    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason)."""
+    two = pp[C.P_TWO]
+    f = np.empty(4)
+    k = k0
+    ns = 0
+    reason = EXIT_WINDOW
+    want = ck[13] != 0.0
+    while k < k_end:
+        t = k * dt
+        if k % ctrl_div == 0:
+            if t >= ck[0]:
+                reason = EXIT_ELEMENT
+                break
+            if t >= ck[1] - 1e-9:
+                reason = EXIT_FAULT
+                break
+            _read(s, a, clock, rd)
+            grounded = rd[19] != 0.0
+            landed = ck[14] != 0.0
+            # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
+            ground_t, since = ck[15], ck[17]
+            if grounded:
+                ground_t = t if math.isnan(ground_t) else ground_t
+                if not landed and t - ground_t >= ck[19]:
+                    reason = EXIT_GROUND
+                    break
+                if ck[16] != 0.0:
+                    since = t if math.isnan(since) else since
+                    if t - since >= ck[20] and ck[18] == 0.0:
+                        reason = EXIT_GROUND
+                        break
+            else:
+                ground_t = math.nan
+                if landed and rd[2] > 0.05:
+                    reason = EXIT_GROUND
+                    break
+                if ck[16] != 0.0:
+                    since = math.nan
+            # commander: failure detector (in flight), battery level, fence checks
+            if not landed and ck[2] != 0.0 and ((ck[3] != 0.0 and abs(rd[10]) > ck[4])
+                                                or (ck[5] != 0.0 and abs(rd[11]) > ck[6])):
+                reason = EXIT_FAILURE_DETECTOR
+                break
+            if C.monitor_charge_state(bm) > ck[7]:
+                reason = EXIT_BATTERY
+                break
+            fence_due = t >= ck[9]
+            if fence_due and ck[8] != 0.0 and not landed:
+                reason = EXIT_FENCE
+                break
+            if ck[23] != 0.0:  # Commander._auto_disarm, idle on the ground since the last step
+                if math.isnan(ck[22]) or (ck[24] >= 0 and t - ck[22] >= ck[24]):
+                    reason = EXIT_GROUND
+                    break
+            C.element_sample(el, t, two, ref)
+            if fence_due:
+                ck[9] = t + ck[10]
+            ck[15], ck[17] = ground_t, since
+            if landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0:
+                # idle on the ground (Autopilot.update): idle rotors, controller reset
+                for i in range(4):
+                    ctl[i], ctl[4 + i] = ck[25], 0.0
+                ctl[8], ctl[9], ctl[10] = rd[10], rd[11], rd[12]
+                for i in range(PS_N):
+                    ps[i] = 0.0
+                ck[23] = 1.0
+            else:
+                C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
+                ck[23] = 0.0
+            ck[12] = t
+        if k % sample_div == 0:
+            battery_update(bw, t, s[13], s[14], s[15], s[16])
+            C.monitor_update(bm, t, bw[4], bw[2])
+            if want:
+                row = smp[ns]
+                row[0] = t
+                for i in range(13):
+                    row[1 + i if i < 10 else 4 + i] = s[i]
+                C.quat_to_euler(s[6], s[7], s[8], s[9], row, 11)
+                row[17] = a[10]
+                for i in range(10):
+                    row[18 + i] = ref[i]
+                row[28], row[29], row[30] = ctl[8], ctl[9], ctl[10]
+                row[31], row[32], row[33] = wind_last[0], wind_last[1], wind_last[2]
+                row[34], row[35], row[36] = a[0], a[1], a[2]
+                for i in range(4):
+                    row[37 + i] = a[6 + i]
+                    row[41 + i] = s[13 + i]
+                    row[45 + i] = ctl[i]
+                row[49], row[50], row[51] = ctl[11], ctl[12], ctl[13]
+                C.to_geodetic(geo, geo[16], s[0], s[1], s[2], row, 52)
+                row[55] = ck[23]
+                ns += 1
+        j = k - k0
+        wx, wy, wz = winds[j, 0], winds[j, 1], winds[j, 2]
+        quad_step(s, a, pv, dt, ctl[0], ctl[1], ctl[2], ctl[3], wx, wy, wz, integrator)
+        clock[0] += dt
+        wind_last[0], wind_last[1], wind_last[2] = wx, wy, wz
+        k += 1
+        if a[10] == 0.0:
+            ck[11] = 1.0
+        elif ck[11] != 0.0 and ck[21] != 0.0:
+            reason = EXIT_TOUCHDOWN  # Simulation.step's touchdown time: Python records it
+            break
+    return k, ns, reason
+
+
+class FlightKernel:
+    """The per-simulation buffers and the Python side of a stretch (Simulation.step's `--core numba` path)."""
+
+    def __init__(self, sim) -> None:
+        self.sim = sim
+        self.smp = np.zeros((MAX_STRETCH // max(sim.sample_div, 1) + 2, NS))
+        self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(14)
+        self.ck, self.clock, self.wind_last = np.zeros(CK_N), np.zeros(1), np.zeros(3)
+        self.ctrl = sim.autopilot.controller
+        self.pp = C.pack_pid(self.ctrl)
+        self.pp_key = None
+        self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
+        self.stretches = 0  # how many compiled calls made progress (tests, benchmarks)
+        self.steps = 0
+
+    def covered(self) -> tuple | None:
+        """(element, commander inputs) if the state lets a stretch start at this control step, else None."""
+        sim = self.sim
+        if type(sim.sensors) is not SensorModel or not sim.sensors.ideal:
+            return None
+        if type(sim.estimator) is not PassThroughEstimator or sim.autopilot.controller is not self.ctrl:
+            return None
+        return sim.autopilot.stretch_element()
+
+    def run(self, end: int) -> int:
+        """One stretch from sim.step_index (a control step) up to `end` at most; returns the steps taken."""
+        sim = self.sim
+        got = self.covered()
+        if got is None:
+            return 0
+        el, (fence_inert, fd_armed, fence_next_t, bat_level), timers = got
+        elv = C.pack_element(el)
+        quad, ap, dt = sim.quad, sim.autopilot, sim.dt_s
+        k0 = sim.step_index
+        bound = end - k0
+        t_end = el.t_end if type(el) is not Touchdown else math.inf  # a touchdown lasts until the landing
+        if math.isfinite(t_end):
+            bound = min(bound, int((t_end - k0 * dt) / dt) + 2 * sim.ctrl_div + 2)
+        bound = max(1, min(bound, MAX_STRETCH))
+        ref0 = el.sample(k0 * dt)
+        times = np.arange(k0, k0 + bound) * dt
+        winds = sim.wind.series_mps(times, ref0)
+        if sim.wind_scale != 1.0:
+            winds = winds * sim.wind_scale
+        winds = np.ascontiguousarray(winds, dtype=np.float64)
+        key = (ap.controller.gains, ap.controller.af, ap.controller.att_lim)
+        if key != self.pp_key:
+            self.pp, self.pp_key = C.pack_pid(self.ctrl), key
+        p = sim.params
+        ck = self.ck
+        ck[0] = t_end
+        ck[1] = sim.fault_schedule[0].t_s if sim.fault_schedule else math.inf
+        ck[2] = 1.0 if fd_armed else 0.0
+        ck[3], ck[4] = float(p["FD_FAIL_R"] > 0), math.radians(p["FD_FAIL_R"])
+        ck[5], ck[6] = float(p["FD_FAIL_P"] > 0), math.radians(p["FD_FAIL_P"])
+        ck[7] = bat_level
+        ck[8] = 0.0 if fence_inert else 1.0
+        ck[9], ck[10], ck[11], ck[12] = fence_next_t, FENCE_CHECK_S, float(sim.airborne_seen), -1.0
+        ck[13] = 1.0 if sim.sinks else 0.0
+        ground_t, td_active, since, nav_landed = timers
+        ck[14] = 1.0 if ap.landed else 0.0
+        ck[15] = math.nan if ground_t is None else ground_t
+        ck[16] = 1.0 if td_active else 0.0
+        ck[17] = math.nan if since is None else since
+        ck[18] = 1.0 if nav_landed else 0.0
+        ck[19], ck[20] = LAND_CONFIRM_S, LANDED_CONFIRM_S
+        ck[21] = 1.0 if sim.touchdown_t is None and ref0.stage == "landing" else 0.0
+        ck[22] = math.nan if ap.landed_since_s is None else ap.landed_since_s
+        ck[23] = 1.0 if ap.idle_on_ground else 0.0
+        ck[24], ck[25] = p["COM_DISARM_LAND"], IDLE_RADPS
+        self.ctl[0:4] = sim.rotor_cmd
+        self.wind_last[:] = sim.wind_mps
+        self.clock[0] = quad.t_s
+        bw = self._world_battery()
+        bm = C.pack_monitor(ap.battery)
+        ps = C.pid_state(self.ctrl)
+        mode = quad.prepare(dt)
+        in_mission = sim.in_mission_window()
+        k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
+                                    mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
+                                    self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo)
+        if k == k0:
+            return 0
+        self._commit(el, k, ns, ps, bw, bm, in_mission, reason)
+        self.stretches += 1
+        self.steps += k - k0
+        return k - k0
+
+    def _world_battery(self) -> np.ndarray:
+        b = self.sim.battery
+        p = b.params
+        off = 1.0 if b.faults is not None and b.faults.battery == "off" else 0.0
+        return np.array([*b.state(), float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]),
+                         float(p["BAT1_V_EMPTY"]), b.capacity_mah, off, 1.6])
+
+    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason) -> None:
+        sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
+        dt = sim.dt_s
+        quad.stepped(float(self.clock[0]))
+        C.set_pid_state(self.ctrl, ps)
+        sim.battery.set_state(bw[:7].tolist())
+        ap.battery.set_state(bm[:7].tolist())
+        if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
+            t_c = float(ck[12])
+            r = self.rd.tolist()
+            reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
+                                    (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
+                                    r[19] != 0.0)
+            sim.estimator.update(reading)
+            ref = el.sample(t_c)
+            c = self.ctl.tolist()
+            idle = ck[23] != 0.0
+            out = ControlOutput((c[4], c[5], c[6], c[7]), (c[0], c[1], c[2], c[3]), (c[8], c[9], c[10]),
+                                {} if idle else {"a_cmd": (c[11], c[12], c[13])})
+            g, since = float(ck[15]), float(ck[17])
+            ap.stretch_end(t_c, reading, ref, out, float(ck[9]), None if math.isnan(g) else g,
+                           None if math.isnan(since) else since, idle)
+            sim.ref = ref
+            sim.rotor_cmd = out.rotor_cmd_radps
+        sim.wind_mps = tuple(self.wind_last.tolist())
+        if ck[11] != 0.0:
+            sim.airborne_seen = True
+        sim.step_index = k
+        sim.t_s = k * dt
+        if quad.on_ground and sim.airborne_seen and sim.touchdown_t is None and sim.ref.stage == "landing" \
+                and reason == EXIT_TOUCHDOWN:
+            sim.touchdown_t = (k - 1) * dt + dt
+        if ns:
+            self._samples(ns, in_mission)
+
+    def _samples(self, ns: int, in_mission: bool) -> None:
+        sim = self.sim
+        ap = sim.autopilot
+        ref, sinks = sim.ref, sim.sinks
+        stage, leg, heading, mode = ref.stage, ref.leg, ref.heading_rad, ap.mode
+        for r in self.smp[:ns].tolist():
+            s = FlightSample(
+                t_s=r[0], pos_m=(r[1], r[2], r[3]), vel_mps=(r[4], r[5], r[6]), quat=(r[7], r[8], r[9], r[10]),
+                euler_rad=(r[11], r[12], r[13]), omega_radps=(r[14], r[15], r[16]), lla=(r[52], r[53], r[54]),
+                on_ground=r[17] != 0.0, ref_pos_m=(r[18], r[19], r[20]), ref_vel_mps=(r[21], r[22], r[23]),
+                ref_acc_mps2=(r[24], r[25], r[26]), ref_yaw_rad=r[27], att_sp_rad=(r[28], r[29], r[30]),
+                stage=stage, leg=leg, heading_rad=heading, wind_mps=(r[31], r[32], r[33]),
+                wind_force_n=(r[34], r[35], r[36]), u=(r[37], r[38], r[39], r[40]),
+                rotor_radps=(r[41], r[42], r[43], r[44]), rotor_cmd_radps=(r[45], r[46], r[47], r[48]),
+                armed=True, mode=mode, in_mission=in_mission,
+                internals={} if r[55] != 0.0 else {"a_cmd": (r[49], r[50], r[51])},
+            )
+            sim.samples_taken += 1
+            for sink in sinks:
+                sink.on_sample(s)
+
+
+    def step(self, sim, n: int) -> None:
+        """Advance n physics steps as `Simulation.step` does: compiled stretches where covered, else one control
+        period at a time through the per-period loop."""
+        from sitl.dynamics.period import step_periods
+
+        end = sim.step_index + n
+        while sim.step_index < end:
+            k = sim.step_index
+            if k % sim.ctrl_div == 0 and self.run(end) > 0:
+                continue
+            step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, end - k))
+        sim.t_s = sim.step_index * sim.dt_s
+
+
+def flight_kernel_for(sim) -> FlightKernel | None:
+    """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID, ideal
+    sensing, position-free wind with a series), else None; the state is checked again at every stretch."""
+    if not hasattr(sim.quad, "run_period") or type(sim.autopilot.controller) is not PidCascade:
+        return None
+    w = sim.wind
+    if not getattr(w, "position_free", False) or not hasattr(w, "series_mps"):
+        return None
+    if type(sim.sensors) is not SensorModel or sim.sensors.realistic:
+        return None
+    return FlightKernel(sim)

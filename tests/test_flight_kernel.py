@@ -1,0 +1,159 @@
+"""The compiled flight core (sitl/dynamics/flight_kernel.py, autopilot/control/compiled.py) against the readable
+reference: the kernels keep the reference's arithmetic in its order, so the tolerance is zero (bit for bit):
+the mixer, the PID cascade and the guidance sample call for call, the wind series sample for sample, and whole
+headless pid flights (Table III wind seeds 2 and 5, Table IV seed 1) sample for sample with the same events; the
+hover rotor speed that k_f gives; and the configurations the kernels do not cover keep the per-period loop."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.control import compiled as C
+from autopilot.control.base import Airframe
+from autopilot.control.mixer import mix
+from autopilot.control.pid import PidCascade
+from autopilot.guidance.segments import Hold, Segment
+from autopilot.mission.model import NAV_LAND, NAV_LOITER_TIME, NAV_TAKEOFF, Mission, MissionItem
+from autopilot.mission.qgc import load_mission
+from autopilot.params import ParamStore
+from autopilot.types import RefSample, SensorReading
+from sitl.dynamics.flight_kernel import FlightKernel
+from sitl.dynamics.period import step_periods
+from sitl.dynamics.quadrotor import quat_to_euler
+from sitl.sim import DEFAULT_HOME, SampleCollector, SimConfig, Simulation, fly_headless, load_wind_model
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_mixer_equals_the_reference_inside_and_beyond_saturation():
+    af = Airframe()
+    pp = C.pack_pid(PidCascade(ParamStore(), af))
+    rng = np.random.default_rng(3)
+    f, out = np.zeros(4), np.zeros(14)
+    hover = af.mass_kg * af.g_mps2
+    saturated = 0
+    for scale in (0.01, 0.1, 1.0, 5.0):  # from inside the range to far beyond it on every axis
+        for _ in range(500):
+            u = (hover * (0.2 + 2.5 * rng.random()), *(scale * rng.standard_normal(3)))
+            w, u_out = mix(*u, af)
+            C.mix(pp, *u, f, out)
+            assert tuple(out[:4]) == w and tuple(out[4:8]) == u_out
+            saturated += max(w) >= af.w_max_radps or min(w) <= af.w_min_radps
+    assert saturated > 100  # the desaturation paths ran
+
+
+def _reading(rng, on_ground=False) -> SensorReading:
+    q = rng.standard_normal(4) * (0.1, 0.1, 0.1, 1.0) + (1.0, 0.0, 0.0, 0.0)
+    q = tuple(float(v) for v in q / np.linalg.norm(q))
+    v3 = lambda s: tuple(float(x) for x in s * rng.standard_normal(3))  # noqa: E731
+    return SensorReading(0.0, v3(5.0), v3(2.0), q, quat_to_euler(q), v3(1.0), v3(1.0), on_ground)
+
+
+def test_pid_cascade_equals_the_reference_call_for_call():
+    """Random readings and references, integrators and saturation flags carried from call to call."""
+    params = ParamStore()
+    ref_ctrl, fast = PidCascade(params), PidCascade(params)
+    pp = C.pack_pid(fast)
+    ps = C.pid_state(fast)
+    rng = np.random.default_rng(7)
+    f, out, rd, rf = np.zeros(4), np.zeros(14), np.zeros(16), np.zeros(11)
+    for i in range(3000):
+        s = _reading(rng, on_ground=i % 97 == 0)
+        v3 = lambda sd: tuple(float(x) for x in sd * rng.standard_normal(3))  # noqa: E731
+        r = RefSample(v3(5.0), v3(1.0), v3(3.0), float(rng.uniform(-4, 4)), float(rng.standard_normal()))
+        o = ref_ctrl.update(s, r, 0.002, s.on_ground)
+        rd[:] = (*s.pos_m, *s.vel_mps, *s.quat, *s.euler_rad, *s.omega_radps)
+        rf[:] = (*r.pos_m, *r.vel_mps, *r.acc_mps2, r.yaw_rad, r.yaw_rate_radps)
+        C.pid_update(pp, ps, rd, rf, 0.002, s.on_ground, f, out)
+        assert tuple(out[:4]) == o.rotor_cmd_radps and tuple(out[4:8]) == o.u
+        assert tuple(out[8:11]) == o.att_sp_rad and tuple(out[11:14]) == o.internals["a_cmd"]
+        C.set_pid_state(fast, ps)
+        assert (fast.ix, fast.iy, fast.iz, fast.iroll, fast.ipitch, fast.iyaw, fast.sat) == \
+               (ref_ctrl.ix, ref_ctrl.iy, ref_ctrl.iz, ref_ctrl.iroll, ref_ctrl.ipitch, ref_ctrl.iyaw, ref_ctrl.sat)
+    assert any(any(a) for a in ref_ctrl.sat) or ref_ctrl.iroll != 0.0
+
+
+def test_guidance_sample_equals_the_reference():
+    seg = Segment(3.0, 7.3, (0.0, 1.0, 5.0), (20.0, -4.0, 9.0), (0.5, 0.1, 0.0), (2.0, -1.0, 0.3),
+                  yaw0=0.2, yaw_rate=math.radians(30.0))
+    hold = Hold(10.0, (1.0, 2.0, 3.0), 0.7, 4.0)
+    ref = np.zeros(11)
+    for el in (seg, hold):
+        v = C.pack_element(el)
+        for t in np.linspace(0.0, 14.0, 2801):
+            C.element_sample(v, float(t), 2.0, ref)
+            r = el.sample(float(t))
+            assert tuple(ref) == (*r.pos_m, *r.vel_mps, *r.acc_mps2, r.yaw_rad, r.yaw_rate_radps)
+
+
+@pytest.mark.parametrize("spec", ["table3", "table4", "gust-1cos"])
+def test_wind_series_equals_the_per_call_wind(spec):
+    wind = load_wind_model(spec, 4)
+    assert wind.position_free
+    t = np.arange(0, 60000, 3) * 0.001
+    for stage, leg in (("takeoff", 1), ("cruise", 2), ("cruise", 3), ("cruise", 4), ("landing", 5)):
+        ref = RefSample((0.0, 0.0, 0.0), stage=stage, leg=leg, stage_t0_s=3.0, stage_duration_s=17.0, leg_t0_s=5.0,
+                        leg_duration_s=9.0)
+        series = wind.series_mps(t, ref)
+        assert all(tuple(series[i]) == wind.velocity_mps(k * 0.003, (0.0, 0.0, 0.0), ref)
+                   for i, k in enumerate(range(len(t))))
+
+
+def _flight(core: str, wind: str, seed: int, **cfg):
+    sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core=core,
+                               wind=wind, controller="pid", seed=seed, **cfg))
+    col = SampleCollector()
+    sim.sinks.append(col)
+    fly_headless(sim)
+    return sim, col
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("wind", "seed"), [("table3", 2), ("table4", 1)])
+def test_whole_pid_flight_equals_the_reference_bit_for_bit(wind, seed):
+    """(tests/test_compiled_core.py flies a third seed, Table III seed 5, through the same path.)"""
+    (sa, ca), (sb, cb) = _flight("python", wind, seed), _flight("numba", wind, seed)
+    fk = sb._period_step.__self__
+    assert isinstance(fk, FlightKernel) and sa._period_step is None
+    assert fk.steps > 0.99 * sb.step_index  # nearly all of the flight ran in compiled stretches
+    assert sa.autopilot.landed and sb.autopilot.landed
+    assert len(ca.samples) == len(cb.samples) > 4000
+    names = [f.name for f in fields(ca.samples[0])]
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+    assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
+    assert sa.battery.state() == sb.battery.state() and sa.autopilot.battery.state() == sb.autopilot.battery.state()
+
+
+def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():
+    """Take off to 5 m and hold in still air: the rotors settle at sqrt(m g / (4 k_f)) (eq. 1-2)."""
+    items = [MissionItem(NAV_TAKEOFF, z=5.0, x=DEFAULT_HOME[0], y=DEFAULT_HOME[1]),
+             MissionItem(NAV_LOITER_TIME, param1=60.0, x=DEFAULT_HOME[0], y=DEFAULT_HOME[1], z=5.0),
+             MissionItem(NAV_LAND, x=DEFAULT_HOME[0], y=DEFAULT_HOME[1], z=0.0)]
+    sim = Simulation(SimConfig(mission=Mission(items), core="numba", controller="pid"))
+    fk = sim._period_step.__self__
+    fly_headless(sim, max_sim_s=25.0)
+    assert type(sim.autopilot.nav.active[0]) is Hold and fk.stretches > 0
+    p = sim.quad.p
+    hover = math.sqrt(p.mass_kg * p.g_mps2 / (4.0 * p.kf))
+    assert all(abs(w - hover) < 1e-6 * hover for w in sim.quad.rotor_radps)
+    assert abs(sim.quad.pos_m[2] - 5.0) < 1e-6
+
+
+@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc"}, {"sensors": "realistic"},
+                                 {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}}])
+def test_uncovered_configurations_keep_the_per_step_loops(cfg):
+    opts = {"controller": "pid", "wind": "table4", **cfg}
+    sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))
+    step = sim._period_step
+    fk = getattr(step, "__self__", None)
+    if isinstance(fk, FlightKernel):  # a configuration that can change in flight: checked at every stretch
+        fly_headless(sim, max_sim_s=2.0)
+        assert fk.stretches == 0 and sim.t_s >= 2.0
+    else:
+        assert step in (step_periods, None)
