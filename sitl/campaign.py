@@ -15,6 +15,7 @@ Progress goes to stderr (sitl/campaign_progress.py).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -61,43 +62,65 @@ def _open_client(workers: int, scheduler: str | None):
             client = Client(scheduler, timeout="15s")
         except (OSError, ValueError) as exc:  # TimeoutError is an OSError
             raise EngineError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__})") from None
-        return client, None, max(1, sum(client.nthreads().values()))
+        return client, None, lambda: sum(client.nthreads().values())
     # a worker that dies fails its task at once (no silent re-runs of a batch); campaign.py retries it
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-    return Client(cluster), cluster, workers
+        # no dashboard; the scheduler's own HTTP routes on a free loopback port, not on 8787
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None,
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+    return Client(cluster), cluster, lambda: workers
 
 
 def _run_batches(client, spec: FlightSpec, batches: list[list[int]], batch_fn: Callable,
-                 on_records: Callable[[list[dict]], None]) -> None:
-    """Submit every batch, hand each one's records over as it returns; a lost batch is split into single
-    seeds once, and a single seed lost again is recorded as LOST."""
+                 on_records: Callable[[list[dict]], None], slots: Callable[[], int]) -> None:
+    """Keep one batch per worker thread in flight (`slots()`), hand each one's records over as it returns.
+
+    One batch per thread, not all of them at once: a worker that dies then holds only the batch it was
+    flying, and the scheduler cannot count the batches queued behind it as killers. A lost batch is split into
+    single seeds (flown again first); a seed lost a second time is recorded as LOST."""
     from dask.distributed import as_completed
 
+    todo = deque(batches)
     owner: dict = {}
+    losses: dict[int, int] = {}
+    queue = as_completed()
 
-    def submit(seeds: list[int]):
-        fut = client.submit(batch_fn, spec, seeds, pure=False)
-        owner[fut] = seeds
-        return fut
+    def fill() -> None:
+        while todo and len(owner) < max(1, slots()):
+            seeds = todo.popleft()
+            fut = client.submit(batch_fn, spec, seeds, pure=False)
+            owner[fut] = seeds
+            queue.add(fut)
 
-    queue = as_completed([submit(b) for b in batches])
+    fill()
     for fut in queue:
         seeds = owner.pop(fut)
         try:
             records = fut.result()
+            got = {r["seed"] for r in records}
+            records += [{"seed": s, "error": {"type": LOST, "message": "no record returned"}}
+                        for s in seeds if s not in got]
         except Exception as exc:  # the worker died (KilledWorker) or the task could not run there
-            if len(seeds) > 1:
-                for s in seeds:
-                    queue.add(submit([s]))
-                continue
-            kind = LOST if type(exc).__name__ == "KilledWorker" else type(exc).__name__
-            text = str(exc).strip().splitlines()
-            records = [{"seed": seeds[0], "error": {"type": kind, "message": text[0] if text else kind}}]
-        got = {r["seed"] for r in records}
-        records += [{"seed": s, "error": {"type": LOST, "message": "no record returned"}}
-                    for s in seeds if s not in got]
-        on_records(records)
+            records, again = [], []
+            for s in seeds:
+                losses[s] = losses.get(s, 0) + 1
+                if losses[s] < 2:
+                    again.append([s])
+                else:
+                    records.append(_lost_record(s, exc))
+            todo.extendleft(reversed(again))  # flown again first, alone
+        fut.release()
+        if records:
+            on_records(records)
+        fill()
+
+
+def _lost_record(seed: int, exc: BaseException) -> dict:
+    if type(exc).__name__ == "KilledWorker":
+        return {"seed": seed, "error": {"type": LOST, "message": "its worker process died twice while flying it"}}
+    text = str(exc).strip().splitlines()
+    return {"seed": seed, "error": {"type": type(exc).__name__, "message": text[0] if text else "task failed"}}
 
 
 def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int = 2,
@@ -122,8 +145,8 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
         store.start(ident)
     todo = store.pending(seeds)
     if todo:
-        client, cluster, n_workers = _open_client(workers, scheduler)
-        size = batch_size or default_batch_size(len(todo), n_workers)
+        client, cluster, slots = _open_client(workers, scheduler)
+        size = batch_size or default_batch_size(len(todo), max(1, slots()))
         batches = [todo[i:i + size] for i in range(0, len(todo), size)]
         bar = CampaignProgress(len(seeds), len(seeds) - len(todo)) if progress is not False else None
 
@@ -133,7 +156,7 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
                 bar.batch(records)
 
         try:
-            _run_batches(client, spec, batches, batch_fn, on_records)
+            _run_batches(client, spec, batches, batch_fn, on_records, slots)
         finally:
             if bar is not None:
                 bar.close()

@@ -1,0 +1,114 @@
+"""The campaign engine's records: a flight that raises and a worker that dies take only themselves, the
+campaign goes on, and `--resume` after a kill gives the campaign.json of an uninterrupted campaign."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import cloudpickle
+import pytest
+from campaign_helpers import write_short_plan
+
+from sitl.campaign import run_campaign
+from sitl.campaign_batch import FlightSpec, deterministic_view, fly_batch, fly_single
+from sitl.campaign_store import CampaignStore, identity
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the faulty task below runs in worker processes
+
+
+def faulty_batch(spec, seeds):
+    """The real batch, except that seed 2's flight raises and seed 3's kills its worker process."""
+    if 3 in seeds:
+        os._exit(17)
+
+    def fly(spec, seed):
+        if seed == 2:
+            raise RuntimeError("cannot arm: injected by the test")
+        return fly_single(spec, seed)
+
+    return fly_batch(spec, seeds, fly=fly)
+
+
+def test_failed_flight_and_dead_worker_are_recorded_then_resumed(tmp_path):
+    plan = str(write_short_plan(tmp_path / "short.plan"))
+    out = tmp_path / "out"
+    res = run_campaign(plan, "none", "pid", 4, workers=1, out=out, batch_size=2, progress=False,
+                       batch_fn=faulty_batch)
+    # batch [1, 2]: 2 raised, 1 flew; batch [3, 4] died, was re-flown seed by seed: 3 died again, 4 flew
+    assert [m["seed"] for m in res["runs"]] == [1, 4]
+    assert res["failed"] == [{"seed": 2, "type": "RuntimeError", "message": "cannot arm: injected by the test"},
+                             {"seed": 3, "type": "WorkerLost", "message": res["failed"][1]["message"]}]
+    assert res["aggregate"]["failed"] == 2 and res["aggregate"]["runs"] == 2
+    # resume with the real task: the lost seed is flown again, the flight that raised stays recorded
+    res2 = run_campaign(plan, "none", "pid", 4, workers=1, out=out, resume=True, progress=False)
+    assert [m["seed"] for m in res2["runs"]] == [1, 3, 4]
+    assert [f["seed"] for f in res2["failed"]] == [2]
+    assert res2["runs"][0] == res["runs"][0]  # not flown again: the record as it was
+    assert json.loads((out / "campaign.json").read_text()) == json.loads(json.dumps(res2))
+
+
+def _reference(plan: str, seeds: list[int]) -> dict:
+    """campaign.json of the same flights flown one at a time here."""
+    store = CampaignStore(None)
+    spec = FlightSpec(plan=plan, wind="table3", controller="pid")
+    store.append([{"seed": s, "metrics": fly_single(spec, s)} for s in seeds])
+    return store.summary(seeds)
+
+
+def _view(summary: dict) -> dict:
+    return {**summary, "runs": [deterministic_view(m) for m in summary["runs"]]}
+
+
+@pytest.mark.slow
+def test_killed_campaign_resumes_to_the_uninterrupted_result(tmp_path):
+    plan = str(write_short_plan(tmp_path / "short.plan"))
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "sitl.cli", "campaign", plan, "--wind", "table3", "--controller", "pid",
+            "--runs", "4", "--workers", "1", "--batch-size", "1", "--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    runs = out / "runs.jsonl"
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if runs.is_file() and len(runs.read_bytes().splitlines()) >= 2:  # identity + one flight
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign ended before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)  # the command and its dask worker processes
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+    assert not (out / "campaign.json").exists()
+    recorded = [json.loads(x)["seed"] for x in runs.read_text().splitlines()[1:] if x.endswith("}")]
+    assert 1 <= len(recorded) < 4
+    with open(runs, "a") as f:  # a write cut by the kill
+        f.write('{"seed": 4, "metr')
+    r = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    got = json.loads((out / "campaign.json").read_text())
+    assert _view(got) == _view(_reference(plan, [1, 2, 3, 4]))
+    lines = runs.read_text().splitlines()
+    assert sorted(json.loads(x)["seed"] for x in lines[1:]) == [1, 2, 3, 4]  # each seed once, partial line gone
+
+
+def test_store_resume_keeps_records_and_refuses_other_campaigns(tmp_path):
+    plan = str(write_short_plan(tmp_path / "short.plan"))
+    spec = FlightSpec(plan=plan, wind="table3", controller="pid", params={"MPC_N": 20})
+    store = CampaignStore(tmp_path)
+    store.start(identity(spec))
+    store.append([{"seed": 5, "error": {"type": "ValueError", "message": "x"}},
+                  {"seed": 6, "error": {"type": "WorkerLost", "message": "y"}}])
+    again = CampaignStore(tmp_path)
+    again.resume(identity(spec))
+    assert again.pending([5, 6, 7]) == [6, 7]
+    for other in (FlightSpec(plan=plan, wind="table4", controller="pid", params={"MPC_N": 20}),
+                  FlightSpec(plan=plan, wind="table3", controller="pid", params={"MPC_N": 21})):
+        with pytest.raises(ValueError, match="another campaign"):
+            CampaignStore(tmp_path).resume(identity(other))
