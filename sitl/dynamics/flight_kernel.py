@@ -18,6 +18,7 @@ modes. tests/test_flight_kernel.py holds whole flights equal to the reference.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -37,6 +38,7 @@ from sitl.sample import FlightSample
 from sitl.sensors.ideal import SensorModel
 
 MAX_STRETCH = 4000  # physics steps per call at most (buffers)
+WIND_BLOCK = 2000  # steps of wind evaluated at once for an element (reused by its next stretches)
 NS = 56  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55
@@ -211,15 +213,44 @@ class FlightKernel:
         self.smp = np.zeros((MAX_STRETCH // max(sim.sample_div, 1) + 2, NS))
         self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(14)
         self.ck, self.clock, self.wind_last = np.zeros(CK_N), np.zeros(1), np.zeros(3)
+        self.ps, self.bw, self.bm = np.zeros(C.PS_N), np.zeros(BW_N), np.zeros(C.BM_N)
         self.ctrl = sim.autopilot.controller
-        self.pp = C.pack_pid(self.ctrl)
-        self.pp_key = None
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
+        self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
+        self._el = None  # (element, its t0, packed, its stage sample, end time)
+        self._winds = None  # (first step, series (n, 3)) for the cached element
+        sim.params.subscribe(self._on_param)
         self.stretches = 0  # how many compiled calls made progress (tests, benchmarks)
         self.steps = 0
+        self._warm()
+
+    def _on_param(self, name: str, value) -> None:
+        self._dirty = True
+
+    def _warm(self) -> None:
+        """Load the kernel from numba's disk cache now (start-up), not in the first stretch of the flight."""
+        sim = self.sim
+        fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
+                    np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
+                    self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo)
+
+    def _parameters(self) -> None:
+        sim, p = self.sim, self.sim.params
+        self.pp = C.pack_pid(self.ctrl)
+        ck = self.ck
+        ck[3], ck[4] = float(p["FD_FAIL_R"] > 0), math.radians(p["FD_FAIL_R"])
+        ck[5], ck[6] = float(p["FD_FAIL_P"] > 0), math.radians(p["FD_FAIL_P"])
+        ck[10], ck[19], ck[20] = FENCE_CHECK_S, LAND_CONFIRM_S, LANDED_CONFIRM_S
+        ck[24], ck[25] = p["COM_DISARM_LAND"], IDLE_RADPS
+        self.bm[:] = C.pack_monitor(sim.autopilot.battery)
+        b = sim.battery
+        self.bw[7:] = (float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]), float(p["BAT1_V_EMPTY"]),
+                       b.capacity_mah, 0.0, 1.6)
+        self._el = self._winds = None
+        self._dirty = False
 
     def covered(self) -> tuple | None:
-        """(element, commander inputs) if the state lets a stretch start at this control step, else None."""
+        """(element, commander inputs, timers) if the state lets a stretch start at this control step."""
         sim = self.sim
         if type(sim.sensors) is not SensorModel or not sim.sensors.ideal:
             return None
@@ -227,40 +258,52 @@ class FlightKernel:
             return None
         return sim.autopilot.stretch_element()
 
+    def _element(self, el):
+        """(packed element, its stage sample, end time), cached while the element and its start stay."""
+        c = self._el
+        if c is None or c[0] is not el or c[1] != el.t0:
+            t_end = el.t_end if type(el) is not Touchdown else math.inf  # a touchdown lasts until the landing
+            c = self._el = (el, el.t0, C.pack_element(el), el.sample(el.t0), t_end)
+            self._winds = None
+        return c[2], c[3], c[4]
+
+    def _wind(self, ref0, k0: int, bound: int, limit: int) -> np.ndarray:
+        """The wind of steps k0 .. k0 + bound - 1 (a position-free model: a function of time and stage), from
+        a block evaluated once for up to `limit` steps of the element."""
+        w = self._winds
+        if w is None or k0 < w[0] or k0 + bound > w[0] + len(w[1]):
+            sim = self.sim
+            n = max(bound, min(limit, WIND_BLOCK))
+            series = sim.wind.series_mps(np.arange(k0, k0 + n) * sim.dt_s, ref0)
+            if sim.wind_scale != 1.0:
+                series = series * sim.wind_scale
+            w = self._winds = (k0, np.ascontiguousarray(series, dtype=np.float64))
+        return w[1][k0 - w[0]:k0 - w[0] + bound]
+
     def run(self, end: int) -> int:
         """One stretch from sim.step_index (a control step) up to `end` at most; returns the steps taken."""
         sim = self.sim
         got = self.covered()
         if got is None:
             return 0
+        if self._dirty:
+            self._parameters()
         el, (fence_inert, fd_armed, fence_next_t, bat_level), timers = got
-        elv = C.pack_element(el)
+        elv, ref0, t_end = self._element(el)
         quad, ap, dt = sim.quad, sim.autopilot, sim.dt_s
         k0 = sim.step_index
-        bound = end - k0
-        t_end = el.t_end if type(el) is not Touchdown else math.inf  # a touchdown lasts until the landing
-        if math.isfinite(t_end):
-            bound = min(bound, int((t_end - k0 * dt) / dt) + 2 * sim.ctrl_div + 2)
-        bound = max(1, min(bound, MAX_STRETCH))
-        ref0 = el.sample(k0 * dt)
-        times = np.arange(k0, k0 + bound) * dt
-        winds = sim.wind.series_mps(times, ref0)
-        if sim.wind_scale != 1.0:
-            winds = winds * sim.wind_scale
-        winds = np.ascontiguousarray(winds, dtype=np.float64)
-        key = (ap.controller.gains, ap.controller.af, ap.controller.att_lim)
-        if key != self.pp_key:
-            self.pp, self.pp_key = C.pack_pid(self.ctrl), key
-        p = sim.params
+        limit = MAX_STRETCH * 8
+        if t_end < math.inf:
+            limit = min(limit, int((t_end - k0 * dt) / dt) + 2 * sim.ctrl_div + 2)
+        bound = max(1, min(end - k0, limit, MAX_STRETCH))
+        winds = self._wind(ref0, k0, bound, max(limit, bound))
         ck = self.ck
         ck[0] = t_end
         ck[1] = sim.fault_schedule[0].t_s if sim.fault_schedule else math.inf
         ck[2] = 1.0 if fd_armed else 0.0
-        ck[3], ck[4] = float(p["FD_FAIL_R"] > 0), math.radians(p["FD_FAIL_R"])
-        ck[5], ck[6] = float(p["FD_FAIL_P"] > 0), math.radians(p["FD_FAIL_P"])
         ck[7] = bat_level
         ck[8] = 0.0 if fence_inert else 1.0
-        ck[9], ck[10], ck[11], ck[12] = fence_next_t, FENCE_CHECK_S, float(sim.airborne_seen), -1.0
+        ck[9], ck[11], ck[12] = fence_next_t, float(sim.airborne_seen), -1.0
         ck[13] = 1.0 if sim.sinks else 0.0
         ground_t, td_active, since, nav_landed = timers
         ck[14] = 1.0 if ap.landed else 0.0
@@ -268,17 +311,17 @@ class FlightKernel:
         ck[16] = 1.0 if td_active else 0.0
         ck[17] = math.nan if since is None else since
         ck[18] = 1.0 if nav_landed else 0.0
-        ck[19], ck[20] = LAND_CONFIRM_S, LANDED_CONFIRM_S
         ck[21] = 1.0 if sim.touchdown_t is None and ref0.stage == "landing" else 0.0
         ck[22] = math.nan if ap.landed_since_s is None else ap.landed_since_s
         ck[23] = 1.0 if ap.idle_on_ground else 0.0
-        ck[24], ck[25] = p["COM_DISARM_LAND"], IDLE_RADPS
         self.ctl[0:4] = sim.rotor_cmd
         self.wind_last[:] = sim.wind_mps
         self.clock[0] = quad.t_s
-        bw = self._world_battery()
-        bm = C.pack_monitor(ap.battery)
-        ps = C.pid_state(self.ctrl)
+        bw, bm, ps = self.bw, self.bm, self.ps
+        bw[:7] = sim.battery.state()
+        bw[12] = 1.0 if sim.battery.faults is not None and sim.battery.faults.battery == "off" else 0.0
+        bm[:7] = ap.battery.state()
+        ps[:] = C.pid_state(self.ctrl)
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
         k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
@@ -290,13 +333,6 @@ class FlightKernel:
         self.stretches += 1
         self.steps += k - k0
         return k - k0
-
-    def _world_battery(self) -> np.ndarray:
-        b = self.sim.battery
-        p = b.params
-        off = 1.0 if b.faults is not None and b.faults.battery == "off" else 0.0
-        return np.array([*b.state(), float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]),
-                         float(p["BAT1_V_EMPTY"]), b.capacity_mah, off, 1.6])
 
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
@@ -334,26 +370,29 @@ class FlightKernel:
             self._samples(ns, in_mission)
 
     def _samples(self, ns: int, in_mission: bool) -> None:
+        """The stretch's sample rows as the reference's FlightSample objects, to the sinks in order (built column
+        by column: the tuples and the objects are made by C loops, not per-row bytecode)."""
         sim = self.sim
-        ap = sim.autopilot
         ref, sinks = sim.ref, sim.sinks
-        stage, leg, heading, mode = ref.stage, ref.leg, ref.heading_rad, ap.mode
-        for r in self.smp[:ns].tolist():
-            s = FlightSample(
-                t_s=r[0], pos_m=(r[1], r[2], r[3]), vel_mps=(r[4], r[5], r[6]), quat=(r[7], r[8], r[9], r[10]),
-                euler_rad=(r[11], r[12], r[13]), omega_radps=(r[14], r[15], r[16]), lla=(r[52], r[53], r[54]),
-                on_ground=r[17] != 0.0, ref_pos_m=(r[18], r[19], r[20]), ref_vel_mps=(r[21], r[22], r[23]),
-                ref_acc_mps2=(r[24], r[25], r[26]), ref_yaw_rad=r[27], att_sp_rad=(r[28], r[29], r[30]),
-                stage=stage, leg=leg, heading_rad=heading, wind_mps=(r[31], r[32], r[33]),
-                wind_force_n=(r[34], r[35], r[36]), u=(r[37], r[38], r[39], r[40]),
-                rotor_radps=(r[41], r[42], r[43], r[44]), rotor_cmd_radps=(r[45], r[46], r[47], r[48]),
-                armed=True, mode=mode, in_mission=in_mission,
-                internals={} if r[55] != 0.0 else {"a_cmd": (r[49], r[50], r[51])},
-            )
-            sim.samples_taken += 1
-            for sink in sinks:
-                sink.on_sample(s)
-
+        c = self.smp[:ns].T.tolist()
+        rep = itertools.repeat
+        internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
+        samples = map(
+            FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
+            _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
+            _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
+            _z(c[28], c[29], c[30]), rep(ref.stage), rep(ref.leg), rep(ref.heading_rad), _z(c[31], c[32], c[33]),
+            _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
+            _z(c[45], c[46], c[47], c[48]), rep(True), rep(sim.autopilot.mode), rep(in_mission), internals)
+        if len(sinks) == 1:
+            on_sample = sinks[0].on_sample
+            for s in samples:
+                on_sample(s)
+        else:
+            for s in samples:
+                for sink in sinks:
+                    sink.on_sample(s)
+        sim.samples_taken += ns
 
     def step(self, sim, n: int) -> None:
         """Advance n physics steps as `Simulation.step` does: compiled stretches where covered, else one control
@@ -367,6 +406,10 @@ class FlightKernel:
                 continue
             step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, end - k))
         sim.t_s = sim.step_index * sim.dt_s
+
+
+def _z(*columns):
+    return zip(*columns, strict=True)
 
 
 def flight_kernel_for(sim) -> FlightKernel | None:
