@@ -10,6 +10,10 @@ Both simulators fly the same path at the same 1 ms step:
   acceleration, yaw, sampled at 100 Hz) and its wind is the wind our flight met (same samples), so the path,
   the wind and the step are the same; only the vehicles and controllers are each simulator's own.
 
+Our rows fly each configuration with the readable reference loop (`--core python`) and with the compiled
+flight core (`--core numba`: sitl/dynamics/flight_kernel.py where it covers the configuration, today pid with
+ideal sensing; elsewhere the per-period loop), interleaved; both fly the same flight.
+
 RotorPy runs about 0.1x real time, so it flies the first `--rotorpy-s` seconds of the path (default 20 s:
 take-off and the first legs); `--full` flies the whole flight. Real-time factors are sim seconds per wall
 second of the stepping alone (set-up excluded on both sides); ratios are ours / RotorPy's, measured in this
@@ -37,12 +41,14 @@ PAPER = ROOT / "missions" / "paper_table1.plan"
 DT_S = 0.001
 
 
-def ours(controller: str, sensors: str, repeat: int) -> tuple[dict, SampleCollector]:
-    """Best of `repeat` headless flights: real-time factor of the stepping, sim s per CPU-second."""
+def ours(controller: str, sensors: str, repeat: int, core: str = "python") -> tuple[dict, SampleCollector]:
+    """Best of `repeat` headless flights: real-time factor of the stepping, sim s per CPU-second. core: python
+    (the readable reference loop) or numba (the compiled flight core, sitl/dynamics/flight_kernel.py, where it
+    covers the configuration; the same flight)."""
     best, best_col = None, None
     for _ in range(repeat):
         sim = Simulation(SimConfig(mission=load_mission(PAPER), wind="table4", controller=controller,
-                                   sensors=sensors, dt_s=DT_S))
+                                   sensors=sensors, dt_s=DT_S, core=core))
         col = SampleCollector()
         sim.sinks.append(col)
         if not sim.estimator.ready:
@@ -130,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="one flight per row, RotorPy over 5 s")
     ap.add_argument("--full", action="store_true", help="RotorPy over the whole flight (about 10x its length)")
     ap.add_argument("--rotorpy-s", type=float, default=20.0, help="seconds of the path RotorPy flies")
+    ap.add_argument("--cores", default="python,numba", help="our cores to fly, comma-separated (python,numba)")
+    ap.add_argument("--repeat", type=int, default=None, help="flights per row (best is kept; default 2, quick 1)")
     a = ap.parse_args(argv)
     try:
         import importlib.metadata as md
@@ -141,17 +149,20 @@ def main(argv: list[str] | None = None) -> int:
         print("RotorPy is not installed: no side-by-side figure (optional extra: pip install -e '.[bench]'); "
               "skipped")
         return 0
-    repeat = 1 if a.quick else 2
+    repeat = a.repeat or (1 if a.quick else 2)
+    cores = [c for c in a.cores.split(",") if c]
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average at start {os.getloadavg()[0]:.1f}; python {platform.python_version()}; rotorpy "
           f"{rp_version}")
     rows = {}
     ref_samples = None
+    ours("pid", "ideal", 1, "numba") if "numba" in cores else None  # numba's cache loaded outside the timings
     for ctrl in ("pid", "pid-mpc"):
         for sensors in ("ideal", "realistic"):
-            rows[(ctrl, sensors)], col = ours(ctrl, sensors, repeat)
-            if (ctrl, sensors) == ("pid", "ideal"):
-                ref_samples = col.samples
+            for core in cores:  # interleaved: a change of the machine's load hits both cores alike
+                rows[(ctrl, sensors, core)], col = ours(ctrl, sensors, repeat, core)
+                if (ctrl, sensors) == ("pid", "ideal"):
+                    ref_samples = col.samples
     flight_s = ref_samples[-1].t_s
     dur = flight_s if a.full else min(5.0 if a.quick else a.rotorpy_s, flight_s)
     rp = rotorpy_flight(ref_samples, dur)
@@ -161,8 +172,9 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---|---|---|---|---|")
     print(f"| RotorPy Multirotor + SE3Control (RK45 per step) | {rp['sim_s']:.1f} | {rp['rtf']:.3f}x | "
           f"{rp['per_cpu_s']:.3f} | 1 | 1 |")
-    for (ctrl, sensors), r in rows.items():
-        print(f"| ours {ctrl}, {sensors} sensing{'' if r['landed'] else ' (NOT landed)'} | {r['sim_s']:.1f} | "
+    for (ctrl, sensors, core), r in rows.items():
+        print(f"| ours {ctrl}, {sensors} sensing, core {core}{'' if r['landed'] else ' (NOT landed)'} | "
+              f"{r['sim_s']:.1f} | "
               f"{r['rtf']:.1f}x | {r['per_cpu_s']:.1f} | {r['rtf'] / rp['rtf']:.0f}x | "
               f"{r['per_cpu_s'] / rp['per_cpu_s']:.0f}x |")
     print(f"\nload average at end {os.getloadavg()[0]:.1f}")

@@ -4,7 +4,8 @@ the MPC QP OSQP-only vs the exact fast path; whole-process start-up (warm numba 
 against the MPC horizon N and against flight length (least-squares slopes); campaign throughput at 1 and 2
 workers. Prints markdown; docs/scaling.md quotes a run.
 
-    python benchmarks/bench_speed.py [--quick] [--cores]    (--cores: only the python/numba core table)
+    python benchmarks/bench_speed.py [--quick] [--cores] [--startup]
+    (--cores: only the python/numba core table; --startup: only the cold/warm start-up table)
 
 Speed figures only mean something as ratios within one run (the machine may be shared: the load average is
 printed with the figures). RotorPy side by side: benchmarks/bench_rotorpy.py.
@@ -56,14 +57,19 @@ def flight(controller: str, core: str, exact: int = 1, wind: str = "table4", pla
     return best
 
 
-def process(controller: str, core: str) -> dict:
-    """The whole `sitl fly` process: wall time, the flight's own wall time, start-up = the rest; peak RSS."""
+def process(controller: str, core: str, numba_cache: str | None = None) -> dict:
+    """The whole `sitl fly` process: wall time, the flight's own wall time, start-up = the rest; peak RSS.
+    numba_cache: NUMBA_CACHE_DIR for the child (a fresh directory: a cold compile cache)."""
+    env = dict(os.environ)
+    if numba_cache is not None:
+        env["NUMBA_CACHE_DIR"] = numba_cache
     with tempfile.TemporaryDirectory() as d:
         met = Path(d) / "m.json"
         before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-m", "sitl.cli", "fly", str(PAPER), "--wind", "table4", "--controller",
-                        controller, "--core", core, "--metrics", str(met), "--quiet"], check=True, cwd=ROOT)
+                        controller, "--core", core, "--metrics", str(met), "--quiet"], check=True, cwd=ROOT,
+                       env=env)
         total = time.perf_counter() - t0
         m = json.loads(met.read_text())
         rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
@@ -85,8 +91,9 @@ def campaign(workers: int, runs: int) -> float:
 
 def cores_side_by_side(reps: int) -> None:
     """python vs numba core, flights interleaved (python, numba, python, ...) so that a change of the machine's
-    load hits both alike; best and median sim s per CPU-second. The numba core runs one control period per
-    compiled call (sitl/dynamics/period.py) and flies the same flight bit for bit."""
+    load hits both alike; best and median sim s per CPU-second. The numba core runs whole stretches of a pid
+    flight with ideal sensing per compiled call (sitl/dynamics/flight_kernel.py) and otherwise one control
+    period per call (sitl/dynamics/period.py); it flies the same flight bit for bit."""
     print(f"\n| core side by side ({reps} interleaved flights each, paper plan, Table IV wind) | sim s per CPU-s "
           "best | median | numba / python (best, median) |")
     print("|---|---|---|---|")
@@ -104,6 +111,21 @@ def cores_side_by_side(reps: int) -> None:
                 print(f"| {ctrl}, {sensors} sensing, core {core} | {best[core]:.1f} | {med[core]:.1f} | {ratio} |")
 
 
+def startup() -> None:
+    """First run with a cold numba cache (a fresh NUMBA_CACHE_DIR: every kernel compiled) against warm runs of
+    the same cache, and the python core, for the whole `sitl fly` process (pid, Table IV)."""
+    print("\n| whole `sitl fly` process, pid, Table IV | total s | start-up s | flight s | process real-time factor |")
+    print("|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as cache:
+        runs = (("python core", "python", None), ("numba, cold cache (first run)", "numba", cache),
+                ("numba, warm cache (second run)", "numba", cache), ("numba, warm cache (third run)", "numba", cache),
+                ("python core again", "python", None))
+        for label, core, c in runs:
+            p = process("pid", core, c)
+            print(f"| {label} | {p['total_s']:.2f} | {p['startup_s']:.2f} | {p['flight_s']:.2f} | "
+                  f"{p['process_rtf']:.1f}x |")
+
+
 def slope(x, y) -> float:
     return float(np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)[0])
 
@@ -113,10 +135,14 @@ def main() -> int:
     rep = 1 if quick else 2
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average at start {os.getloadavg()[0]:.1f}; python {platform.python_version()}")
+    if "--startup" in sys.argv:
+        startup()
+        return 0
     flight("pid", "numba", repeat=1)  # compile / load the numba cache outside the timings
     cores_side_by_side(3 if quick else 4)
     if "--cores" in sys.argv:
         return 0
+    startup()
     print("\n| flight (paper plan, Table IV wind, 1 ms Euler) | real-time factor | sim s per CPU-s | QP median ms |")
     print("|---|---|---|---|")
     rows = {}

@@ -181,6 +181,15 @@ class Simulation:
                 self.touchdown_t = t + dt  # a gust that pushes it onto the pad during take-off is no landing
         self.t_s = self.step_index * dt
 
+    def step_chunks(self, chunk: int, limit_s: float) -> None:
+        """fly_headless's stepping: one chunk of `chunk` steps; with the compiled flight core, as many chunks
+        as run without a step of the reference loop (none of the state fly_headless reads between chunks can
+        change in them), up to the chunk end at or past limit_s (sitl/dynamics/flight_kernel.py)."""
+        fk = getattr(self._period_step, "__self__", None)
+        if fk is None:
+            return self.step(chunk)
+        fk.step_chunks(self, chunk, limit_s)
+
     def in_mission_window(self) -> bool:
         """Metrics window: mission flying, from the start of take-off until touchdown (and not before the
         landing leg's reference has reached the ground)."""
@@ -212,14 +221,44 @@ class Simulation:
 
 
 class SampleCollector:
-    """A sink that keeps the samples (for metrics) and the events."""
+    """A sink that keeps the samples (for metrics) and the events. The compiled flight core hands it blocks of
+    samples kept as arrays (`on_block`, sitl/dynamics/flight_kernel.py): `samples` makes them FlightSample
+    objects when first read; `series()` gives the metrics' arrays without making them."""
 
     def __init__(self) -> None:
-        self.samples: list[FlightSample] = []
+        self._parts: list = [[]]  # lists of FlightSample and sample blocks, in flight order
         self.events: list[tuple[float, str, str]] = []
 
+    @property
+    def samples(self) -> list[FlightSample]:
+        parts = self._parts
+        if len(parts) > 1:
+            head = parts[0]
+            for p in parts[1:]:
+                head.extend(p if isinstance(p, list) else p.records())
+            del parts[1:]
+        return parts[0]
+
     def on_sample(self, s: FlightSample) -> None:
-        self.samples.append(s)
+        last = self._parts[-1]
+        if not isinstance(last, list):
+            last = []
+            self._parts.append(last)
+        last.append(s)
+
+    def on_block(self, block) -> None:
+        self._parts.append(block)
+
+    def series(self):
+        """The metrics' FlightSeries of all samples so far."""
+        from autopilot.mission.metrics import FlightSeries
+
+        return FlightSeries.concat([FlightSeries.from_records(p) if isinstance(p, list) else p.series()
+                                    for p in self._parts])
+
+    def record_lists(self) -> list[FlightSample]:
+        """The samples that came as objects (blocks, from the compiled core, carry no estimate: ideal sensing)."""
+        return [s for p in self._parts if isinstance(p, list) for s in p]
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))
@@ -251,7 +290,10 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
     chunk = 100
     end_t: float | None = None
     while sim.t_s < limit:
-        sim.step(chunk)
+        if on_chunk is None and end_t is None:
+            sim.step_chunks(chunk, limit)
+        else:
+            sim.step(chunk)
         if on_chunk is not None:
             on_chunk()
         if end_t is None:
@@ -285,14 +327,13 @@ def make_sensing(kind: str, params, rng, home, faults: FaultState):
 
 
 def run_metrics(sim: Simulation, collector: SampleCollector, wall_s: float, mission_name: str) -> dict:
-    from autopilot.mission.metrics import FlightSeries, compute_metrics
+    from autopilot.mission.metrics import compute_metrics
 
     meta = {"mission": mission_name, "wind": sim.cfg.wind, "controller": sim.cfg.controller,
             "seed": sim.cfg.seed, "wall_time_s": wall_s, "mpc": mpc_stats(sim)}
     from autopilot.mission.estimation_metrics import add_estimation_error
 
-    return add_estimation_error(compute_metrics(FlightSeries.from_records(collector.samples), meta),
-                                collector.samples)
+    return add_estimation_error(compute_metrics(collector.series(), meta), collector.record_lists())
 
 
 def mpc_stats(sim: Simulation) -> dict | None:

@@ -25,7 +25,15 @@ from autopilot.types import RefSample, SensorReading
 from sitl.dynamics.flight_kernel import FlightKernel
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.quadrotor import quat_to_euler
-from sitl.sim import DEFAULT_HOME, SampleCollector, SimConfig, Simulation, fly_headless, load_wind_model
+from sitl.sim import (
+    DEFAULT_HOME,
+    SampleCollector,
+    SimConfig,
+    Simulation,
+    fly_headless,
+    load_wind_model,
+    run_metrics,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -118,6 +126,7 @@ def _flight(core: str, wind: str, seed: int, **cfg):
 def test_whole_pid_flight_equals_the_reference_bit_for_bit(wind, seed):
     """(tests/test_compiled_core.py flies a third seed, Table III seed 5, through the same path.)"""
     (sa, ca), (sb, cb) = _flight("python", wind, seed), _flight("numba", wind, seed)
+    ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in ((sa, ca), (sb, cb)))  # blocks, then objects
     fk = sb._period_step.__self__
     assert isinstance(fk, FlightKernel) and sa._period_step is None
     assert fk.steps > 0.99 * sb.step_index  # nearly all of the flight ran in compiled stretches
@@ -128,6 +137,7 @@ def test_whole_pid_flight_equals_the_reference_bit_for_bit(wind, seed):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
     assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
     assert sa.battery.state() == sb.battery.state() and sa.autopilot.battery.state() == sb.autopilot.battery.state()
+    assert ma == mb  # the metrics from the compiled core's sample blocks are the reference's
 
 
 def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():

@@ -45,6 +45,15 @@ class FlightSeries:
     stage: list[str]
 
     @classmethod
+    def concat(cls, parts: list[FlightSeries]) -> FlightSeries:
+        """One series of consecutive parts."""
+        if len(parts) == 1:
+            return parts[0]
+        arrays = {k: np.concatenate([getattr(p, k) for p in parts]) for k in cls.__dataclass_fields__
+                  if k != "stage"}
+        return cls(**arrays, stage=[s for p in parts for s in p.stage])
+
+    @classmethod
     def from_records(cls, records: list) -> FlightSeries:
         """From FlightSample objects or dicts with the FlightSample field names."""
         def get(r, k):

@@ -34,11 +34,12 @@ from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
 from autopilot.types import ControlOutput, SensorReading
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics.kernels import quad_step
+from sitl.dynamics.period import step_periods
 from sitl.sample import FlightSample
 from sitl.sensors.ideal import SensorModel
 
-MAX_STRETCH = 4000  # physics steps per call at most (buffers)
-WIND_BLOCK = 2000  # steps of wind evaluated at once for an element (reused by its next stretches)
+MAX_STRETCH = 20000  # physics steps per call at most (buffers)
+WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
 NS = 56  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55
@@ -222,6 +223,7 @@ class FlightKernel:
         sim.params.subscribe(self._on_param)
         self.stretches = 0  # how many compiled calls made progress (tests, benchmarks)
         self.steps = 0
+        self.last_reason = EXIT_WINDOW
         self._warm()
 
     def _on_param(self, name: str, value) -> None:
@@ -327,6 +329,7 @@ class FlightKernel:
         k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                     mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                     self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo)
+        self.last_reason = reason
         if k == k0:
             return 0
         self._commit(el, k, ns, ps, bw, bm, in_mission, reason)
@@ -370,35 +373,27 @@ class FlightKernel:
             self._samples(ns, in_mission)
 
     def _samples(self, ns: int, in_mission: bool) -> None:
-        """The stretch's sample rows as the reference's FlightSample objects, to the sinks in order (built column
-        by column: the tuples and the objects are made by C loops, not per-row bytecode)."""
+        """The stretch's sample rows to the sinks: a SampleBlock to those that take blocks, the reference's
+        FlightSample objects to the others."""
         sim = self.sim
-        ref, sinks = sim.ref, sim.sinks
-        c = self.smp[:ns].T.tolist()
-        rep = itertools.repeat
-        internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
-        samples = map(
-            FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
-            _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
-            _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
-            _z(c[28], c[29], c[30]), rep(ref.stage), rep(ref.leg), rep(ref.heading_rad), _z(c[31], c[32], c[33]),
-            _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
-            _z(c[45], c[46], c[47], c[48]), rep(True), rep(sim.autopilot.mode), rep(in_mission), internals)
-        if len(sinks) == 1:
-            on_sample = sinks[0].on_sample
-            for s in samples:
-                on_sample(s)
-        else:
-            for s in samples:
-                for sink in sinks:
-                    sink.on_sample(s)
+        ref = sim.ref
+        block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
+                            in_mission)
+        records = None
+        for sink in sim.sinks:
+            on_block = getattr(sink, "on_block", None)
+            if on_block is not None:
+                on_block(block)
+                continue
+            if records is None:
+                records = block.records()
+            for s in records:
+                sink.on_sample(s)
         sim.samples_taken += ns
 
     def step(self, sim, n: int) -> None:
         """Advance n physics steps as `Simulation.step` does: compiled stretches where covered, else one control
         period at a time through the per-period loop."""
-        from sitl.dynamics.period import step_periods
-
         end = sim.step_index + n
         while sim.step_index < end:
             k = sim.step_index
@@ -406,6 +401,67 @@ class FlightKernel:
                 continue
             step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, end - k))
         sim.t_s = sim.step_index * sim.dt_s
+
+    def step_chunks(self, sim, chunk: int, limit_s: float) -> None:
+        """`Simulation.step_chunks`: chunks of `chunk` steps, as many as run without a step of the reference
+        loop (then the state fly_headless reads between chunks is as at the last chunk it read), ending at the
+        end of the chunk in which one ran, or at the first chunk end at or past limit_s."""
+        dt = sim.dt_s
+        base = sim.step_index
+        last = base + chunk
+        while last * dt < limit_s:
+            last += chunk * max(1, int((limit_s / dt - last) / chunk) - 1)
+        dirty = False
+        while True:
+            k = sim.step_index
+            if k > base and (k - base) % chunk == 0 and (dirty or k >= last):
+                break
+            nxt = base + ((k - base) // chunk + 1) * chunk  # the next chunk end after k
+            if k % sim.ctrl_div == 0 and self.run(nxt if dirty else last) > 0:
+                dirty = dirty or self.last_reason == EXIT_TOUCHDOWN  # the touchdown time fly_headless reads
+                continue
+            step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, nxt - k))
+            dirty = True
+        sim.t_s = sim.step_index * dt
+
+
+class SampleBlock:
+    """Consecutive samples of one compiled stretch as the kernel wrote them (rows of NS columns) with what is
+    constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
+    arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
+
+    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission")
+
+    def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
+                 in_mission: bool) -> None:
+        self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
+        self.mode, self.in_mission = mode, in_mission
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def records(self) -> list[FlightSample]:
+        """Built column by column: the tuples and the objects are made by C loops, not per-row bytecode."""
+        c = self.rows.T.tolist()
+        rep = itertools.repeat
+        internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
+        return list(map(
+            FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
+            _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
+            _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
+            _z(c[28], c[29], c[30]), rep(self.stage), rep(self.leg), rep(self.heading_rad), _z(c[31], c[32], c[33]),
+            _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
+            _z(c[45], c[46], c[47], c[48]), rep(True), rep(self.mode), rep(self.in_mission), internals))
+
+    def series(self):
+        from autopilot.mission.metrics import FlightSeries
+
+        r, n = self.rows, len(self.rows)
+        return FlightSeries(
+            t_s=r[:, 0].copy(), pos_m=r[:, 1:4].copy(), ref_pos_m=r[:, 18:21].copy(), euler_rad=r[:, 11:14].copy(),
+            att_sp_rad=r[:, 28:31].copy(), ref_yaw_rad=r[:, 27].copy(), heading_rad=np.full(n, self.heading_rad),
+            u=r[:, 37:41].copy(), rotor_radps=r[:, 41:45].copy(), wind_mps=r[:, 31:34].copy(),
+            on_ground=r[:, 17] != 0.0, in_mission=np.full(n, self.in_mission, dtype=bool), stage=[self.stage] * n)
 
 
 def _z(*columns):

@@ -28,7 +28,7 @@ def period_stepper(sim):
     """`step_periods` if this simulation can use it (compiled core, position-free wind), else None."""
     if not hasattr(sim.quad, "run_period") or not position_free(sim.wind):
         return None
-    from sitl.dynamics.flight_kernel import flight_kernel_for
+    from sitl.dynamics.flight_kernel import flight_kernel_for  # (it imports this module)
 
     fk = flight_kernel_for(sim)
     return fk.step if fk is not None else step_periods
