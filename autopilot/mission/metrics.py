@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import chain
+from operator import attrgetter, itemgetter
 
 import numpy as np
 
@@ -47,21 +49,29 @@ class FlightSeries:
     @classmethod
     def from_records(cls, records: list) -> FlightSeries:
         """From FlightSample objects or dicts with the FlightSample field names."""
-        def get(r, k):
-            return r[k] if isinstance(r, dict) else getattr(r, k)
+        dicts = bool(records) and isinstance(records[0], dict)
+
+        def column(k):
+            return map(itemgetter(k) if dicts else attrgetter(k), records)
 
         def arr(k, width=None):
-            if not records:
-                return np.zeros((0, width)) if width else np.zeros(0)
-            return np.asarray([get(r, k) for r in records], dtype=float)
+            # one pass of np.fromiter over the flattened column: the same floats as np.asarray of the
+            # list, without building a list of tuples (a campaign computes this once per flight)
+            n = len(records)
+            try:
+                if not width:
+                    return np.fromiter(column(k), dtype=float, count=n)
+                return np.fromiter(chain.from_iterable(column(k)), dtype=float, count=n * width).reshape(n, width)
+            except (TypeError, ValueError):  # a None (NaN) or a ragged row: as np.asarray treats them
+                return np.asarray(list(column(k)), dtype=float) if n else np.zeros((0, width) if width else 0)
 
         return cls(
             t_s=arr("t_s"), pos_m=arr("pos_m", 3), ref_pos_m=arr("ref_pos_m", 3), euler_rad=arr("euler_rad", 3),
             att_sp_rad=arr("att_sp_rad", 3), ref_yaw_rad=arr("ref_yaw_rad"), heading_rad=arr("heading_rad"),
             u=arr("u", 4), rotor_radps=arr("rotor_radps", 4), wind_mps=arr("wind_mps", 3),
-            on_ground=np.asarray([bool(get(r, "on_ground")) for r in records], dtype=bool),
-            in_mission=np.asarray([bool(get(r, "in_mission")) for r in records], dtype=bool),
-            stage=[str(get(r, "stage")) for r in records],
+            on_ground=np.fromiter(map(bool, column("on_ground")), dtype=bool, count=len(records)),
+            in_mission=np.fromiter(map(bool, column("in_mission")), dtype=bool, count=len(records)),
+            stage=[str(v) for v in column("stage")],
         )
 
 
