@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import subprocess
 import sys
 import tempfile
@@ -33,13 +34,16 @@ def campaign(controller: str, runs: int, workers: int, batch: int, core: str | N
                controller, "--runs", str(runs), "--workers", str(workers), "--batch-size", str(batch), "--out", d]
         if core:
             cmd += ["--core", core]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the command and its (waited) worker processes
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         data = json.loads((Path(d) / "campaign.json").read_text())
     sim = sum(r["sim_time_s"] for r in data["runs"])
     flights = sum(r["wall_time_s"] for r in data["runs"])
-    return {"wall_s": wall, "sim_s": sim, "rate": sim / wall, "flight_wall_s": flights,
+    return {"wall_s": wall, "sim_s": sim, "rate": sim / wall, "flight_wall_s": flights, "cpu_s": cpu,
             "landed": data["aggregate"]["landed"], "failed": data["aggregate"]["failed"]}
 
 
@@ -86,26 +90,25 @@ def main() -> int:
     print(f"\nengine overhead per task (empty batches, 400 tasks): 1 worker {task_overhead_ms(1, 400):.2f} ms, "
           f"2 workers {task_overhead_ms(2, 400):.2f} ms per task per worker")
     print(f"\n| paper plan, Table III wind, {args.runs} flights | workers | batch size | tasks | wall s "
-          "| sim s per wall s | flights' own wall s / worker | landed |")
-    print("|---|---|---|---|---|---|---|---|")
+          "| sim s per wall s | CPU s (all processes) | sim s per CPU-s | landed |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for ctrl in args.controllers.split(","):
         base = one_process(ctrl, min(args.runs, 4), args.core)
-        print(f"| {ctrl}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - |")
-        for workers in (1, 2):
-            xs, ys = [], []
-            for b in batches:
+        print(f"| {ctrl}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - | - |")
+        walls: dict[int, list[tuple[int, float]]] = {1: [], 2: []}
+        for b in batches:
+            for workers in (1, 2):  # interleaved: a drift of the machine's load hits both worker counts alike
                 r = campaign(ctrl, args.runs, workers, b, args.core)
                 tasks = -(-args.runs // b)
-                xs.append(b)
-                ys.append(r["wall_s"])
+                if tasks >= workers:
+                    walls[workers].append((b, r["wall_s"]))
                 print(f"| {ctrl} | {workers} | {b} | {tasks} | {r['wall_s']:.1f} | {r['rate']:.1f} | "
-                      f"{r['flight_wall_s'] / workers:.1f} | {r['landed']}/{args.runs} |", flush=True)
-            fit = [(x, y) for x, y in zip(xs, ys, strict=True) if -(-args.runs // x) >= workers]
-            if len(fit) >= 2:
+                      f"{r['cpu_s']:.1f} | {r['sim_s'] / r['cpu_s']:.1f} | {r['landed']}/{args.runs} |", flush=True)
+        for workers, fit in walls.items():
+            if len(fit) >= 2:  # wall = c + (runs / batch) x (cost of a task) / workers
                 k = np.polyfit([1.0 / x for x, _ in fit], [y for _, y in fit], 1)[0]
-                # wall = c + (runs / batch) x (cost of a task) / workers
-                print(f"| {ctrl} | {workers} | fit wall = c + k / batch | | k = {k:.2f} s | cost of a task "
-                      f"{k * workers / args.runs * 1e3:.0f} ms | | |")
+                print(f"fit {ctrl}, {workers} worker(s): wall = c + k / batch, k = {k:.2f} s, i.e. "
+                      f"{k * workers / args.runs * 1e3:.0f} ms per task")
     print(f"\nload average at end {os.getloadavg()[0]:.1f}")
     return 0
 
