@@ -10,6 +10,9 @@ Hierarchy (paper Fig. 4-6), per control step (CTRL_RATE_HZ):
      thrust and tilt limits; its first move is held until the next solve;
   4. U^MPC: the PID's attitude setpoints, inner loops and mixer run on a^PID + delta (and on the yaw-rate
      setpoint plus delta_psi).
+With MPC_QP_SOLVER 1 the same steps 1 and 3 run compiled (mpc_compiled.py: numba kernels over arrays, the
+QP by a dual active-set method, qp_dual.py, where OSQP runs here): the same controller, bit-identical while no
+constraint binds, and the QP's exact solution where OSQP's is within its eps when one does.
 "Adaptive": the prediction model adapts online through d_hat (and the correction delta re-shapes the PID
 output within MPC_DA_MAX each step, the paper's bounded controller parameters tau(k)); with MPC_DOB_ENABLE 0
 the upper level only previews the reference and enforces the constraints.
@@ -30,6 +33,7 @@ import time
 
 import numpy as np
 
+from autopilot.control import mpc_compiled as mc
 from autopilot.control.base import Airframe
 from autopilot.control.mpc_model import horizontal_channel, vertical_channel, yaw_channel
 from autopilot.control.mpc_qp import MpcQp, QpConfig
@@ -60,10 +64,13 @@ class AdaptivePidMpc:
         self.iters: list[int] = []
         self.fallbacks = 0
         self.realtime = False
+        self.compiled: mc.CompiledUpperLevel | None = None
+        self.div = 1
         params.subscribe(self._on_param)
         self.reset()
         # set the QP up now (not at lift-off) for the nominal control period; rebuilt in place if it differs
         self._ensure_qp(1.0 / float(params["CTRL_RATE_HZ"]))
+        self._select_solver()
 
     # ------------------------------------------------------------------ configuration
     def set_realtime(self, on: bool) -> None:
@@ -80,6 +87,10 @@ class AdaptivePidMpc:
         if name.startswith(("CTRL_", "MPC_", "AP_")):
             self._dirty = True
             self.dob.tau_s = float(self.params["MPC_DOB_TAU"])
+            if name == "MPC_QP_SOLVER":
+                self._select_solver()
+            elif self.compiled is not None:
+                self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * self._dt_s)
 
     def _config(self, dt_s: float) -> tuple[dict, QpConfig]:
         p, af = self.params, self.af
@@ -112,6 +123,50 @@ class AdaptivePidMpc:
             self.qp.rebuild(models, cfg)
         self._dirty = False
         self._dt_s = dt_s
+        if self.compiled is not None:
+            self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * dt_s)
+            self.compiled.configure_qp(self.qp)
+
+    def _select_solver(self) -> None:
+        """MPC_QP_SOLVER: move the per-step state to the compiled arrays (1) or back to the Python objects (0)."""
+        want = bool(self.params["MPC_QP_SOLVER"])
+        if want == (self.compiled is not None):
+            return
+        if want:
+            self.compiled = mc.CompiledUpperLevel()
+            self._state_to_mem()
+            self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * self._dt_s)
+            self.compiled.configure_qp(self.qp)
+        else:
+            self._state_from_mem()
+            self.compiled = None
+
+    def _state_to_mem(self) -> None:
+        c = self.compiled
+        m = c.mem
+        m[mc.W:mc.W + 4], m[mc.CMD:mc.CMD + 4] = self.rotors.w, self.rotors.cmd
+        m[mc.D:mc.D + 3], m[mc.RAW:mc.RAW + 3] = self.dob.d, self.dob.raw
+        m[mc.DELTA:mc.DELTA + 4] = self.delta
+        m[mc.HAS_PENDING] = float(self._pending is not None)
+        m[mc.PENDING:mc.PENDING + 4] = self._pending or (0.0, 0.0, 0.0, 0.0)
+        m[mc.DSS_LAST:mc.DSS_LAST + 4] = self._dss_last
+        m[mc.HAS_AREF] = float(self._aref_last is not None)
+        m[mc.AREF_LAST:mc.AREF_LAST + 3] = self._aref_last or (0.0, 0.0, 0.0)
+        m[mc.STAGE_LAST] = c.stage_code(self._stage_last)
+        m[mc.SINCE] = min(self._since_solve, mc.NEVER)
+
+    def _state_from_mem(self) -> None:
+        c = self.compiled
+        m = c.mem.tolist()
+        self.rotors.w, self.rotors.cmd = m[mc.W:mc.W + 4], tuple(m[mc.CMD:mc.CMD + 4])
+        self.dob.d, self.dob.raw = m[mc.D:mc.D + 3], tuple(m[mc.RAW:mc.RAW + 3])
+        self.delta = tuple(m[mc.DELTA:mc.DELTA + 4])
+        self._pending = tuple(m[mc.PENDING:mc.PENDING + 4]) if m[mc.HAS_PENDING] else None
+        self._dss_last = np.array(m[mc.DSS_LAST:mc.DSS_LAST + 4])
+        self._aref_last = tuple(m[mc.AREF_LAST:mc.AREF_LAST + 3]) if m[mc.HAS_AREF] else None
+        names = {v: k for k, v in c.stages.items()}
+        self._stage_last = names.get(int(m[mc.STAGE_LAST]), "")
+        self._since_solve = int(m[mc.SINCE]) if m[mc.SINCE] < mc.NEVER else 10 ** 9
 
     # ------------------------------------------------------------------ Controller
     def reset(self) -> None:
@@ -125,8 +180,12 @@ class AdaptivePidMpc:
         self._aref_last: tuple[float, float, float] | None = None
         self._stage_last = ""
         self._last = {"solve_ms": 0.0, "status": "idle", "fallback": False, "iters": 0}
+        if self.compiled is not None:
+            self.compiled.mem[:] = mc.new_mem()
 
     def update(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool) -> ControlOutput:
+        if self.compiled is not None:
+            return self._update_compiled(s, ref, dt_s, on_ground)
         self.rotors.advance(dt_s)
         u_est = self.rotors.u()
         if self.params["MPC_DOB_ENABLE"]:
@@ -146,13 +205,49 @@ class AdaptivePidMpc:
                 self._solve(s, ref, d, u_est)
             elif self._pending is not None:
                 self.delta, self._pending = self._pending, None
+        return self._apply(s, ref, dt_s, on_ground, a_pid, d)
+
+    def _update_compiled(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool) -> ControlOutput:
+        """Steps 1 and 3 by `mpc_compiled.mpc_step` (the same controller; the wall-time budget applied here)."""
+        a_pid = self.pid.acceleration_command(s, ref, dt_s, on_ground)
+        if not on_ground:
+            self._ensure_qp(dt_s)
+        c = self.compiled
+        t0 = time.perf_counter()
+        status = c.step(s, ref, self.pid, dt_s, on_ground)
+        elapsed = time.perf_counter() - t0
+        m = c.mem
+        if status != mc.NO_SOLVE:
+            ok = status > 0
+            budget = self.qp.cfg.budget_s
+            over = budget > 0.0 and elapsed > budget
+            if ok and over:  # as _solve: a late but valid solution applies from the next control step
+                m[mc.PENDING:mc.PENDING + 4] = m[mc.DELTA:mc.DELTA + 4]
+                m[mc.HAS_PENDING] = 1.0
+                m[mc.DELTA:mc.DELTA + 4] = 0.0
+            fallback = not ok or over
+            self.fallbacks += fallback
+            ms = elapsed * 1e3
+            it = int(m[mc.ITERS])
+            self.solve_ms.append(ms)
+            self.iters.append(it)
+            self._last = {"solve_ms": ms, "status": "over budget" if over else mc.STATUS_TEXT[status],
+                          "fallback": fallback, "iters": it}
+        self.delta = tuple(m[mc.DELTA:mc.DELTA + 4].tolist())
+        return self._apply(s, ref, dt_s, on_ground, a_pid, tuple(m[mc.D_HAT:mc.D_HAT + 3].tolist()))
+
+    def _apply(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool, a_pid, d) -> ControlOutput:
+        """Step 4: the PID's inner loops and mixer on a_PID + delta (and the yaw-rate setpoint + delta_psi)."""
         dx, dy, dz, dr = self.delta
         if dr != 0.0:
             ref = RefSample(ref.pos_m, ref.vel_mps, ref.acc_mps2, ref.yaw_rad, ref.yaw_rate_radps + dr, ref.stage,
                             ref.leg, ref.stage_t0_s, ref.stage_duration_s, ref.heading_rad, ref.leg_t0_s,
                             ref.leg_duration_s)
         out = self.pid.from_acceleration(s, ref, a_pid[0] + dx, a_pid[1] + dy, a_pid[2] + dz, dt_s, on_ground)
-        self.rotors.cmd = out.rotor_cmd_radps
+        if self.compiled is not None:
+            self.compiled.mem[mc.CMD:mc.CMD + 4] = out.rotor_cmd_radps
+        else:
+            self.rotors.cmd = out.rotor_cmd_radps
         last = self._last
         out.internals = {"a_cmd": out.internals["a_cmd"], "a_pid": a_pid, "delta": self.delta, "d_hat": d,
                          "solve_ms": last["solve_ms"], "status": last["status"], "fallback": last["fallback"],
