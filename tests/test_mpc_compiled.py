@@ -212,3 +212,33 @@ def test_compiled_failures_fall_back_to_the_pid():
     outs = [ctrl.update(_reading(k, 0.002), RefSample((0.3, -0.2, 5.1)), 0.002, False) for k in range(2)]
     assert outs[0].internals["status"] == "over budget" and outs[0].internals["delta"] == (0.0, 0.0, 0.0, 0.0)
     assert outs[1].internals["delta"] != (0.0, 0.0, 0.0, 0.0) and ctrl.solve_stats()["fallbacks"] == 1
+
+
+def test_mpc_step_is_its_two_halves():
+    """The driver's single entry point `mpc_step` over packed arrays equals `CompiledUpperLevel.step` (the two
+    halves the Python controller calls), which the tests above hold to the reference."""
+    p = ParamStore()
+    ctrl = AdaptivePidMpc(p, Airframe.from_params(p))
+    a, b = mc.CompiledUpperLevel(), mc.CompiledUpperLevel()
+    for u in (a, b):
+        u.cfg = mc.pack_cfg(ctrl.af, p, ctrl.div, ctrl.div * ctrl._dt_s)
+        u.configure_qp(ctrl.qp)
+
+    class Integrators:
+        ix = iy = iz = iyaw = 0.0
+
+    pid = Integrators()
+    statuses = set()
+    for k in range(60):
+        s, ref, dt = _reading(k, 0.002), _ref(k, 0.002), 0.002
+        pid.ix, pid.iy, pid.iz, pid.iyaw = 0.01 * k, -0.005 * k, 0.002 * k, 0.001 * k
+        cmd = (600.0 + k, 610.0, 620.0 - k, 630.0)
+        a.mem[mc.CMD:mc.CMD + 4] = cmd
+        b.mem[mc.CMD:mc.CMD + 4] = cmd
+        statuses.add(a.step(s, ref, pid, dt, k < 5))
+        b.sens[:] = s.pos_m + s.vel_mps + s.quat + s.euler_rad + s.omega_radps + s.accel_mps2
+        b.ref[:] = ref.pos_m + ref.vel_mps + ref.acc_mps2 + (ref.yaw_rad, ref.yaw_rate_radps)
+        b.pid_i[:] = (pid.ix, pid.iy, pid.iz, pid.iyaw)
+        mc.mpc_step(b.mem, b.cfg, b.qpd, b.ws, b.sens, b.ref, b.pid_i, b.stage_code(ref.stage), dt, k < 5)
+        assert np.array_equal(a.mem, b.mem), k
+    assert {mc.NO_SOLVE, mc.SOLVED_EXACT} <= statuses

@@ -33,7 +33,6 @@ import time
 
 import numpy as np
 
-from autopilot.control import mpc_compiled as mc
 from autopilot.control.base import Airframe
 from autopilot.control.mpc_model import horizontal_channel, vertical_channel, yaw_channel
 from autopilot.control.mpc_qp import MpcQp, QpConfig
@@ -64,7 +63,8 @@ class AdaptivePidMpc:
         self.iters: list[int] = []
         self.fallbacks = 0
         self.realtime = False
-        self.compiled: mc.CompiledUpperLevel | None = None
+        self.compiled = None  # mpc_compiled.CompiledUpperLevel with MPC_QP_SOLVER 1 (numba imported only then)
+        self._mc = None  # the mpc_compiled module, once loaded
         self.div = 1
         params.subscribe(self._on_param)
         self.reset()
@@ -90,7 +90,7 @@ class AdaptivePidMpc:
             if name == "MPC_QP_SOLVER":
                 self._select_solver()
             elif self.compiled is not None:
-                self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * self._dt_s)
+                self.compiled.cfg = self._mc.pack_cfg(self.af, self.params, self.div, self.div * self._dt_s)
 
     def _config(self, dt_s: float) -> tuple[dict, QpConfig]:
         p, af = self.params, self.af
@@ -124,7 +124,7 @@ class AdaptivePidMpc:
         self._dirty = False
         self._dt_s = dt_s
         if self.compiled is not None:
-            self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * dt_s)
+            self.compiled.cfg = self._mc.pack_cfg(self.af, self.params, self.div, self.div * dt_s)
             self.compiled.configure_qp(self.qp)
 
     def _select_solver(self) -> None:
@@ -133,6 +133,9 @@ class AdaptivePidMpc:
         if want == (self.compiled is not None):
             return
         if want:
+            from autopilot.control import mpc_compiled as mc
+
+            self._mc = mc
             self.compiled = mc.CompiledUpperLevel()
             self._state_to_mem()
             self.compiled.cfg = mc.pack_cfg(self.af, self.params, self.div, self.div * self._dt_s)
@@ -142,6 +145,7 @@ class AdaptivePidMpc:
             self.compiled = None
 
     def _state_to_mem(self) -> None:
+        mc = self._mc
         c = self.compiled
         m = c.mem
         m[mc.W:mc.W + 4], m[mc.CMD:mc.CMD + 4] = self.rotors.w, self.rotors.cmd
@@ -156,6 +160,7 @@ class AdaptivePidMpc:
         m[mc.SINCE] = min(self._since_solve, mc.NEVER)
 
     def _state_from_mem(self) -> None:
+        mc = self._mc
         c = self.compiled
         m = c.mem.tolist()
         self.rotors.w, self.rotors.cmd = m[mc.W:mc.W + 4], tuple(m[mc.CMD:mc.CMD + 4])
@@ -181,7 +186,7 @@ class AdaptivePidMpc:
         self._stage_last = ""
         self._last = {"solve_ms": 0.0, "status": "idle", "fallback": False, "iters": 0}
         if self.compiled is not None:
-            self.compiled.mem[:] = mc.new_mem()
+            self.compiled.mem[:] = self._mc.new_mem()
 
     def update(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool) -> ControlOutput:
         if self.compiled is not None:
@@ -209,6 +214,7 @@ class AdaptivePidMpc:
 
     def _update_compiled(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool) -> ControlOutput:
         """Steps 1 and 3 by `mpc_compiled.mpc_step` (the same controller; the wall-time budget applied here)."""
+        mc = self._mc
         a_pid = self.pid.acceleration_command(s, ref, dt_s, on_ground)
         if not on_ground:
             self._ensure_qp(dt_s)
@@ -245,7 +251,7 @@ class AdaptivePidMpc:
                             ref.leg_duration_s)
         out = self.pid.from_acceleration(s, ref, a_pid[0] + dx, a_pid[1] + dy, a_pid[2] + dz, dt_s, on_ground)
         if self.compiled is not None:
-            self.compiled.mem[mc.CMD:mc.CMD + 4] = out.rotor_cmd_radps
+            self.compiled.mem[self._mc.CMD:self._mc.CMD + 4] = out.rotor_cmd_radps
         else:
             self.rotors.cmd = out.rotor_cmd_radps
         last = self._last

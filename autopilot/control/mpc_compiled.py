@@ -166,6 +166,15 @@ def wrap_pi(a: float) -> float:
 
 
 @njit(cache=True)
+def _clip(da: float, k: float) -> float:
+    """The jerk estimate's clip, as mpc.py's min(JERK_MAX, max(-JERK_MAX, da * k))."""
+    v = da * k
+    if v < -JERK_MAX_MPS3:
+        v = -JERK_MAX_MPS3
+    return JERK_MAX_MPS3 if v > JERK_MAX_MPS3 else v
+
+
+@njit(cache=True)
 def fill_theta(theta, mem, cfg, sens, ref, pid_i, stage: int, u) -> None:
     """AdaptivePidMpc.state and _solve's theta: initial states, w, delta_ss, delta_prev, a_ref, j_ref."""
     mass, g = cfg[C_MASS], cfg[C_G]
@@ -178,11 +187,13 @@ def fill_theta(theta, mem, cfg, sens, ref, pid_i, stage: int, u) -> None:
     dwx = (u[1] + wy * wz * (iyy - izz)) / ixx
     dwy = (u[2] + wx * wz * (izz - ixx)) / iyy
     dda = rotate(qw, qx, qy, qz, f_m * dwy, -f_m * dwx, 0.0)
-    j = np.zeros(3)
+    j0 = j1 = j2 = 0.0
     if mem[HAS_AREF] != 0.0 and mem[STAGE_LAST] == stage:
         k = 1.0 / cfg[C_TS]
-        for i in range(3):
-            j[i] = min(JERK_MAX_MPS3, max(-JERK_MAX_MPS3, (ref[6 + i] - mem[AREF_LAST + i]) * k))
+        j0 = _clip(ref[6] - mem[AREF_LAST], k)
+        j1 = _clip(ref[7] - mem[AREF_LAST + 1], k)
+        j2 = _clip(ref[8] - mem[AREF_LAST + 2], k)
+    j = (j0, j1, j2)
     for i in range(3):
         mem[AREF_LAST + i] = ref[6 + i]
     mem[HAS_AREF] = 1.0
@@ -209,12 +220,14 @@ def fill_theta(theta, mem, cfg, sens, ref, pid_i, stage: int, u) -> None:
     theta[29] = yaw_rate - ref[10]
     theta[30] = u[3] / izz
     theta[31] = pid_i[3]
-    for c, o in ((0, 6), (1, 16), (2, 24)):
+    for c in range(3):  # w = [d, j_ref] at 6, 16, 24; yaw's (32, 33) is zero
+        o = 6 + 10 * c if c < 2 else 24
         theta[o] = d[c]
         theta[o + 1] = j[c]
     theta[32] = 0.0
     theta[33] = 0.0
-    for c, o in ((0, 8), (1, 18), (2, 26), (3, 34)):
+    for c in range(4):  # delta_ss, delta_prev at 8, 18, 26, 34
+        o = 8 + 10 * c if c < 2 else 26 + 8 * (c - 2)
         theta[o] = dss[c]
         theta[o + 1] = mem[DELTA + c] + (dss[c] - mem[DSS_LAST + c])
         mem[DSS_LAST + c] = dss[c]
@@ -227,11 +240,12 @@ def fill_theta(theta, mem, cfg, sens, ref, pid_i, stage: int, u) -> None:
 def qp_vectors(qpd, theta, q, lo, hi, bounds) -> None:
     """MpcQp.vectors_theta: q = Q theta, the moving bounds B theta into the tilt and thrust rows."""
     Q, B, _, _, lo0, hi0, _, _, scal = qpd
-    q[:] = np.dot(Q, theta)
-    bounds[:] = np.dot(B, theta)
+    np.dot(Q, theta, q)
+    np.dot(B, theta, bounds)
     nb, nt = Q.shape[0], int(scal[1])
-    lo[:] = lo0
-    hi[:] = hi0
+    for i in range(lo.shape[0]):  # (explicit loops: numba compiles slice assignment slowly)
+        lo[i] = lo0[i]
+        hi[i] = hi0[i]
     for i in range(nt):
         hi[nb + i] = scal[2] - bounds[i]
     for i in range(bounds.shape[0] - nt):
@@ -246,8 +260,10 @@ def qp_solve(qpd, ws) -> tuple[int, int]:
     active-set solution from it. Returns (status, iterations); the solution is in ws[4]."""
     _, _, P_inv, A, _, _, J0, anorm, _ = qpd
     _, q, lo, hi, x, _, J, R, d, z, r, lam, act, is_act, warm, ax = ws
-    x[:] = -np.dot(P_inv, q)
-    ax[:] = np.dot(A, x)
+    np.dot(P_inv, q, x)
+    for i in range(x.shape[0]):
+        x[i] = -x[i]
+    np.dot(A, x, ax)
     feasible = True
     for i in range(ax.shape[0]):
         if not (ax[i] >= lo[i] and ax[i] <= hi[i]):

@@ -151,8 +151,11 @@ def dual_solve(J0, A, anorm, lo, hi, x, J, R, d, z, r, lam, act, is_act, warm, a
     their multipliers."""
     n = x.shape[0]
     m = A.shape[0]
-    J[:, :] = J0
-    is_act[:] = 0
+    for i in range(n):  # (explicit loops: numba compiles slice assignment slowly)
+        for j in range(n):
+            J[i, j] = J0[i, j]
+    for k in range(2 * m):
+        is_act[k] = 0
     n_act = 0
     it = 0
     status = DUAL_OPTIMAL
@@ -204,7 +207,7 @@ def dual_solve(J0, A, anorm, lo, hi, x, J, R, d, z, r, lam, act, is_act, warm, a
                 zn = _normal_dot(A, p, z)
                 if zn > 0.0:
                     t2 = -_slack(A, lo, hi, p, x) / zn
-            t = min(t1, t2)
+            t = t1 if t1 < t2 else t2
             if t == np.inf:
                 status = DUAL_INFEASIBLE
                 break
@@ -226,5 +229,6 @@ def dual_solve(J0, A, anorm, lo, hi, x, J, R, d, z, r, lam, act, is_act, warm, a
                 n_act -= 1
         if status != DUAL_OPTIMAL:
             break
-    warm[:] = is_act
+    for k in range(2 * m):
+        warm[k] = is_act[k]
     return status, it, n_act
