@@ -31,6 +31,10 @@ from autopilot.types import RefSample, SensorReading
 from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics
 
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper_table1.plan"
+
+# the numba tests share one xdist worker (tests/conftest.py): a fresh clone compiles the kernels once, not once per
+# worker (about 18 CPU-s cold)
+pytestmark = pytest.mark.xdist_group("numba")
 T3_PARAMS = {"MPC_DA_MAX": 0.3}  # the correction bound binds (OSQP converges on every QP of this flight)
 T3_THRUST = {"MPC_DA_MAX": 0.3, "AP_MOT_WMAX": 750.0}  # + thrust rows bind from take-off, some QPs infeasible
 T4_PARAMS = {"MPC_TILTMAX_AIR": 5.0}  # tilt rows bind at 10-18 s
