@@ -3,7 +3,10 @@
 (empty batches through the same engine) and one process flying the same seeds with no engine (the ceiling
 per core). docs/scaling.md quotes a run.
 
-    python benchmarks/bench_campaign.py [--runs N] [--batches 1,4,16] [--controllers pid,pid-mpc] [--core C]
+    python benchmarks/bench_campaign.py [--runs N] [--batches 1,4,16] [--controllers pid:numba,pid-mpc]
+
+A controller may carry the workers' dynamics core (`pid:numba`: the compiled flight core, sitl/dynamics/
+flight_kernel.py, which covers pid with ideal sensing; `pid-mpc`: the default core).
 
 Each campaign is a whole `sitl campaign` process (start-up, LocalCluster, workers' imports included), as a
 user runs it. Only ratios inside one run mean anything on a shared machine: the load average is printed.
@@ -79,35 +82,38 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=16)
     ap.add_argument("--batches", default="1,4,16")
-    ap.add_argument("--controllers", default="pid,pid-mpc")
-    ap.add_argument("--core", default=None)
+    ap.add_argument("--controllers", default="pid:numba,pid-mpc")
     args = ap.parse_args()
     batches = [int(b) for b in args.batches.split(",")]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}, "
           f"load average at start {os.getloadavg()[0]:.1f}")
     print(f"command: python benchmarks/bench_campaign.py --runs {args.runs} --batches {args.batches} "
-          f"--controllers {args.controllers}" + (f" --core {args.core}" if args.core else ""))
-    print(f"\nengine overhead per task (empty batches, 400 tasks): 1 worker {task_overhead_ms(1, 400):.2f} ms, "
-          f"2 workers {task_overhead_ms(2, 400):.2f} ms per task per worker")
+          f"--controllers {args.controllers}")
+    print(f"\nengine overhead per task (empty batches, 100 tasks): 1 worker {task_overhead_ms(1, 100):.2f} ms, "
+          f"2 workers {task_overhead_ms(2, 100):.2f} ms per task per worker")
     print(f"\n| paper plan, Table III wind, {args.runs} flights | workers | batch size | tasks | wall s "
           "| sim s per wall s | CPU s (all processes) | sim s per CPU-s | landed |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for ctrl in args.controllers.split(","):
-        base = one_process(ctrl, min(args.runs, 4), args.core)
-        print(f"| {ctrl}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - | - |")
+    for item in args.controllers.split(","):
+        ctrl, _, core = item.partition(":")
+        core = core or None
+        name = f"{ctrl} (core {core or 'python'})"
+        one_process(ctrl, 1, core)  # numba: compile or load its cache outside the timings
+        base = one_process(ctrl, min(args.runs, 4), core)
+        print(f"| {name}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - | - |")
         walls: dict[int, list[tuple[int, float]]] = {1: [], 2: []}
         for b in batches:
             for workers in (1, 2):  # interleaved: a drift of the machine's load hits both worker counts alike
-                r = campaign(ctrl, args.runs, workers, b, args.core)
+                r = campaign(ctrl, args.runs, workers, b, core)
                 tasks = -(-args.runs // b)
                 if tasks >= workers:
                     walls[workers].append((b, r["wall_s"]))
-                print(f"| {ctrl} | {workers} | {b} | {tasks} | {r['wall_s']:.1f} | {r['rate']:.1f} | "
+                print(f"| {name} | {workers} | {b} | {tasks} | {r['wall_s']:.1f} | {r['rate']:.1f} | "
                       f"{r['cpu_s']:.1f} | {r['sim_s'] / r['cpu_s']:.1f} | {r['landed']}/{args.runs} |", flush=True)
         for workers, fit in walls.items():
             if len(fit) >= 2:  # wall = c + (runs / batch) x (cost of a task) / workers
                 k = np.polyfit([1.0 / x for x, _ in fit], [y for _, y in fit], 1)[0]
-                print(f"fit {ctrl}, {workers} worker(s): wall = c + k / batch, k = {k:.2f} s, i.e. "
+                print(f"fit {name}, {workers} worker(s): wall = c + k / batch, k = {k:.2f} s, i.e. "
                       f"{k * workers / args.runs * 1e3:.0f} ms per task")
     print(f"\nload average at end {os.getloadavg()[0]:.1f}")
     return 0
