@@ -14,7 +14,10 @@ the flight software would leave its state as it is, or change it only in the way
 - navigator: the active element is a Segment, a Hold or a Touchdown and its end not reached (the kernel stops
   at its end: waypoint acceptance, the next leg and every stage change stay the reference's); its touchdown
   timer is kept by the kernel, which stops before it would confirm the landing;
-- mode MISSION with no ROI, the PID controller (pid-mpc keeps the per-step loop for now).
+- mode MISSION with no ROI; the PID controller, or pid-mpc with its compiled upper level when
+  `AdaptivePidMpc.stretch_ready` holds (MPC_QP_SOLVER 1, no wall-time budget, no late correction pending): the
+  kernel runs its control steps without a solve (rotor model, observer, the held correction, eq. 13 around it)
+  and stops before every step with a solve due, which the reference then takes.
 
 `stretch_element` says whether this holds now and returns the element; `stretch_end` leaves the state as the
 reference's last control step of the stretch would have.
@@ -22,6 +25,7 @@ reference's last control step of the stretch would have.
 
 from __future__ import annotations
 
+from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
 from autopilot.guidance.segments import Hold, Segment
 from autopilot.navigator import Touchdown
@@ -29,14 +33,21 @@ from autopilot.types import ControlOutput, RefSample, SensorReading
 
 
 class StretchApi:
-    def stretch_element(self):
-        """(element, commander inputs, timers) if a compiled stretch may fly from this control step, else None.
+    def stretch_element(self, ctrl_dt_s: float):
+        """(element, commander inputs, timers) if a compiled stretch may fly from this control step (control
+        period ctrl_dt_s), else None.
         timers: the land detector's ground time, whether the navigator's touchdown timer runs, its start, and
         whether the navigator has landed."""
         if not (self.armed and self.mode == "MISSION"):
             return None
         nav = self.nav
-        if nav is None or self.roi is not None or type(self.controller) is not PidCascade:
+        if nav is None or self.roi is not None:
+            return None
+        ctrl = self.controller
+        if type(ctrl) is AdaptivePidMpc:
+            if not ctrl.stretch_ready(ctrl_dt_s):
+                return None
+        elif type(ctrl) is not PidCascade:
             return None
         if nav.finished != self.mission_finished or not nav.active:
             return None

@@ -2,7 +2,9 @@
 reference: the kernels keep the reference's arithmetic in its order, so the tolerance is zero (bit for bit):
 the mixer, the PID cascade and the guidance sample call for call, the wind series sample for sample, and whole
 headless pid flights (Table III wind seeds 2 and 5, Table IV seed 1) sample for sample with the same events; the
-hover rotor speed that k_f gives; and the configurations the kernels do not cover keep the per-period loop."""
+hover rotor speed that k_f gives; whole pid-mpc flights (compiled upper level) through the kernel's stretches
+between solves equal to the per-period loop; and the configurations the kernels do not cover keep the
+per-period loop."""
 
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ from autopilot.types import RefSample, SensorReading
 from sitl.dynamics.flight_kernel import FlightKernel
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.quadrotor import quat_to_euler
+from sitl.faults import parse_inject
 from sitl.sim import (
     DEFAULT_HOME,
     SampleCollector,
@@ -155,11 +158,22 @@ def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():
     assert abs(sim.quad.pos_m[2] - 5.0) < 1e-6
 
 
+MPC1 = {"MPC_QP_SOLVER": 1}  # pid-mpc's compiled upper level (autopilot/control/mpc_compiled.py)
+
+
 @pytest.mark.parametrize("cfg", [{"controller": "pid-mpc"}, {"sensors": "realistic"},
-                                 {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}}])
+                                 {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}},
+                                 {"controller": "pid-mpc", "params": {**MPC1, "SIM_GPS_NOISE": 0.3}},
+                                 {"controller": "pid-mpc", "params": MPC1, "sensors": "realistic"},
+                                 {"controller": "pid-mpc", "params": MPC1, "realtime": True}])
 def test_uncovered_configurations_keep_the_per_step_loops(cfg):
+    """pid-mpc: with MPC_QP_SOLVER 0 (Python + OSQP), noisy or realistic sensing, or the wall-time budget of
+    `sitl run` (realtime) the per-step loops fly every step."""
     opts = {"controller": "pid", "wind": "table4", **cfg}
+    realtime = opts.pop("realtime", False)
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))
+    if realtime:
+        sim.autopilot.controller.set_realtime(True)
     step = sim._period_step
     fk = getattr(step, "__self__", None)
     if isinstance(fk, FlightKernel):  # a configuration that can change in flight: checked at every stretch
@@ -167,3 +181,77 @@ def test_uncovered_configurations_keep_the_per_step_loops(cfg):
         assert fk.stretches == 0 and sim.t_s >= 2.0
     else:
         assert step in (step_periods, None)
+
+
+def test_flight_with_failsafe_thresholds_and_a_fault_equals_the_reference():
+    """The kernel's exits: a motor fault due at 12 s, a fence that can act (checked every 0.1 s), a battery
+    warning level crossed in flight, the failure detector's attitude threshold: the first 25 s bit for bit."""
+    cfg = {"faults": [parse_inject("12:motor2:0.6")],
+           "params": {"GF_ACTION": 1, "GF_MAX_HOR_DIST": 500.0, "BAT_LOW_THR": 0.5, "BAT1_CAPACITY": 300.0,
+                      "FD_FAIL_R": 4.0}}
+    runs = []
+    for core in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core=core,
+                                   wind="table4", controller="pid", seed=3, **cfg))
+        col = SampleCollector()
+        sim.sinks.append(col)
+        fly_headless(sim, max_sim_s=25.0)
+        runs.append((sim, col.samples))
+    (sa, xa), (sb, xb) = runs
+    assert sb._period_step.__self__.stretches > 10
+    texts = [e[2] for e in sa.events]
+    assert any("battery low" in t for t in texts) and any("Critical failure" in t for t in texts)
+    assert sb.quad.thrust_factor == (1.0, 0.6, 1.0, 1.0)
+    assert sa.events == sb.events and len(xa) == len(xb) > 2000
+    names = [f.name for f in fields(xa[0])]
+    for x, y in zip(xa, xb, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+
+
+def _mpc_flight(wind: str, seed: int, kernel: bool):
+    sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba",
+                               wind=wind, controller="pid-mpc", seed=seed, params=MPC1))
+    fk = sim._period_step.__self__
+    assert isinstance(fk, FlightKernel)
+    if not kernel:
+        sim._period_step = step_periods  # the per-period loop: every control step through AdaptivePidMpc.update
+    col = SampleCollector()
+    sim.sinks.append(col)
+    fly_headless(sim)
+    return sim, col, fk
+
+
+def _without_wall_time(internals: dict) -> dict:
+    """solve_ms is the wall time a solve took (measured, not computed): it is the one field two runs of the same
+    flight do not share."""
+    return {k: v for k, v in internals.items() if k != "solve_ms"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("wind", "seed"), [("table4", 1), ("table3", 2)])
+def test_whole_pid_mpc_flight_through_the_kernel_equals_the_per_step_loop(wind, seed):
+    """pid-mpc with MPC_QP_SOLVER 1, the paper plan, Table IV seed 1 and Table III seed 2 (random sinusoids),
+    landed: the kernel's stretches between solves give the per-period loop's flight bit for bit, every sample
+    field (the log internals a_PID, delta, d_hat, the solve's status and the gains included), the events, the
+    batteries, the solves and their iterations."""
+    (sa, ca, _), (sb, cb, fk) = _mpc_flight(wind, seed, False), _mpc_flight(wind, seed, True)
+    ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in ((sa, ca), (sb, cb)))
+    qa, qb = sa.autopilot.controller, sb.autopilot.controller
+    div = qb.div  # control steps per MPC period: one of them solves (Python), the others may run in the kernel
+    assert fk.stretches >= 0.9 * qb.solve_stats()["solves"]  # (a few MPC periods end in a guidance element end)
+    assert fk.steps > (1.0 - 2.0 / div) * sb.step_index
+    assert sa.autopilot.landed and sb.autopilot.landed
+    assert len(ca.samples) == len(cb.samples) > 4000
+    names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
+    airborne = 0
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+        assert _without_wall_time(x.internals) == _without_wall_time(y.internals)
+        assert x.internals.keys() == y.internals.keys()
+        airborne += "d_hat" in y.internals and y.internals["delta"] != (0.0, 0.0, 0.0, 0.0)
+    assert airborne > len(cb.samples) // 2  # the correction acted: the MPC's columns were compared, not zeros
+    assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
+    assert sa.battery.state() == sb.battery.state() and sa.autopilot.battery.state() == sb.autopilot.battery.state()
+    assert (qa.iters, qa.fallbacks) == (qb.iters, qb.fallbacks) and len(qa.solve_ms) == len(qb.solve_ms)
+    ma.pop("mpc"), mb.pop("mpc")  # (its solve times are wall times)
+    assert ma == mb

@@ -363,7 +363,13 @@ def pid_update(pp, ps, rd, ref, dt, on_ground, f, out):
     reference ref (element_sample's layout). out: rotor commands 0-3, U 4-7, attitude setpoints 8-10, the
     tilt-limited acceleration command 11-13 (the log's a_cmd). ps (the integrators, the saturation flags) is
     updated in place."""
-    # outer loop (acceleration_command)
+    ax, ay, az = pid_acceleration(pp, ps, rd, ref, dt, on_ground)
+    pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, ref[10], dt, on_ground, f, out)
+
+
+@njit(cache=True)
+def pid_acceleration(pp, ps, rd, ref, dt, on_ground):
+    """PidCascade.acceleration_command: the outer loop's commanded acceleration (integrators in ps)."""
     ex, ey, ez = ref[0] - rd[0], ref[1] - rd[1], ref[2] - rd[2]
     if not on_ground:
         lim = pp[P_I_LIM]
@@ -375,7 +381,12 @@ def pid_update(pp, ps, rd, ref, dt, on_ground, f, out):
     ax = ref[6] + pp[P_POS_P] * ex + pp[P_POS_D] * (ref[3] - rd[3]) + pp[P_POS_I] * ps[0]
     ay = ref[7] + pp[P_POS_P] * ey + pp[P_POS_D] * (ref[4] - rd[4]) + pp[P_POS_I] * ps[1]
     az = ref[8] + pp[P_Z_P] * ez + pp[P_Z_D] * (ref[5] - rd[5]) + pp[P_Z_I] * ps[2]
-    # from_acceleration
+    return ax, ay, az
+
+
+@njit(cache=True)
+def pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, yaw_rate, dt, on_ground, f, out):
+    """PidCascade.from_acceleration for a commanded acceleration and the yaw-rate setpoint (out as pid_update)."""
     grav = pp[P_G]
     azg = az + grav
     if azg < 0.1 * grav:
@@ -413,7 +424,7 @@ def pid_update(pp, ps, rd, ref, dt, on_ground, f, out):
     ixx, iyy, izz = pp[P_IXX], pp[P_IYY], pp[P_IZZ]
     u2 = ixx * (pp[P_ATT_P] * e_r + pp[P_ATT_I] * ps[3] - pp[P_ATT_D] * wx) - wy * wz * (iyy - izz)
     u3 = iyy * (pp[P_ATT_P] * e_p + pp[P_ATT_I] * ps[4] - pp[P_ATT_D] * wy) - wx * wz * (izz - ixx)
-    u4 = izz * (pp[P_YAW_P] * e_y + pp[P_YAW_I] * ps[5] + pp[P_YAW_D] * (ref[10] - wz))
+    u4 = izz * (pp[P_YAW_P] * e_y + pp[P_YAW_I] * ps[5] + pp[P_YAW_D] * (yaw_rate - wz))
     mix(pp, u1, u2, u3, u4, f, out)
     # mixer.saturation, then the flags the next step's integrators read
     hi, lo = pp[P_WMAX] * (1.0 - 1e-9), pp[P_WMIN] * (1.0 + 1e-9) + 1e-9

@@ -260,6 +260,25 @@ class AdaptivePidMpc:
                          "iters": last["iters"], "gains": self.pid_gains()}
         return out
 
+    # -------------------------------------------------------- compiled stretches (sitl/dynamics/flight_kernel.py)
+    def stretch_ready(self, dt_s: float) -> bool:
+        """Whether a compiled flight driver may run this controller's control steps without a solve through
+        `mpc_compiled.mpc_observe` and the PID kernels (it stops before every step with a solve due, which
+        this class then takes): the compiled upper level on, its QP set up for dt_s, no wall-time budget and
+        no late correction pending."""
+        c = self.compiled
+        return (c is not None and self.qp is not None and not self._dirty and dt_s == self._dt_s
+                and not self.realtime and c.mem[self._mc.HAS_PENDING] == 0.0)
+
+    def stretch_done(self) -> None:
+        """After a compiled stretch (it worked on the compiled arrays): the held correction as they left it."""
+        m = self._mc
+        self.delta = tuple(self.compiled.mem[m.DELTA:m.DELTA + 4].tolist())
+
+    def stretch_internals(self) -> dict:
+        """The log internals that stay as they are between two solves (status of the last solve, gains)."""
+        return {**self._last, "gains": self.pid_gains()}
+
     def pid_gains(self) -> tuple[float, ...]:
         g = self.pid.gains
         return (g.pos_p, g.pos_d, g.pos_i, g.z_p, g.z_d, g.z_i)

@@ -11,9 +11,18 @@ every stage or mode change; ground contact, i.e. touchdown and the land detector
 failure detector about to act; a fault due; a fence check that could act; the end of the window asked for), and
 the reference then takes that step. Samples go to the sinks as the reference's FlightSample objects.
 
+pid-mpc with its compiled upper level (MPC_QP_SOLVER 1, autopilot/control/mpc_compiled.py) runs in the kernel
+between two solves: per control step the PID's outer loop (eq. 13, a_PID), the rotor model and disturbance
+observer (`mpc_observe`), the held correction delta and the PID's inner loops and mixer on a_PID + delta, as
+`AdaptivePidMpc._update_compiled` does; the kernel stops before every step with a solve due (eq. 14-17, every
+MPC_RATE_HZ period) and before a controller reset (idle on the ground), and AdaptivePidMpc takes that step.
+The sample rows carry a_PID, delta and d_hat; the rest of its log internals (the last solve's status, the
+gains) stay as they are between two solves.
+
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: realistic
-sensors or ideal ones with noise, pid-mpc, wind that reads the position (Dryden), a live MAVLink link, other
-modes. tests/test_flight_kernel.py holds whole flights equal to the reference.
+sensors or ideal ones with noise, pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time
+budget (`sitl run`), wind that reads the position (Dryden), a live MAVLink link, other modes.
+tests/test_flight_kernel.py holds whole flights equal to the reference.
 """
 
 from __future__ import annotations
@@ -27,7 +36,9 @@ from numba import njit
 from autopilot.autopilot import IDLE_RADPS, LAND_CONFIRM_S
 from autopilot.commander import FENCE_CHECK_S
 from autopilot.control import compiled as C
+from autopilot.control import mpc_compiled as mc
 from autopilot.control.compiled import PS_N
+from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
 from autopilot.estimation.ekf import PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
@@ -40,9 +51,10 @@ from sitl.sensors.ideal import SensorModel
 
 MAX_STRETCH = 20000  # physics steps per call at most (buffers)
 WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
-NS = 56  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
+NS = 66  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
-# rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55
+# rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
+# delta 59-62, d_hat 63-65
 RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
 CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll limit 4, fd pitch on 5,
 # pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
@@ -51,7 +63,8 @@ CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll
 # LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
 # COM_DISARM_LAND 24, idle rotor speed 25
 (EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
- EXIT_TOUCHDOWN) = range(8)
+ EXIT_TOUCHDOWN, EXIT_MPC) = range(9)
+KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
 BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
 # cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
 
@@ -98,7 +111,7 @@ def _read(s, a, clock, rd):
 
 @njit(cache=True)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
-                ref, bw, bm, ck, winds, wind_last, smp, geo):
+                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason)."""
     two = pp[C.P_TWO]
     f = np.empty(4)
@@ -154,10 +167,14 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     reason = EXIT_GROUND
                     break
             C.element_sample(el, t, two, ref)
+            idle = landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
+            if kind == KIND_MPC and (idle or (not grounded and mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV])):
+                reason = EXIT_MPC  # an MPC solve due (or a reset): AdaptivePidMpc takes this step
+                break
             if fence_due:
                 ck[9] = t + ck[10]
             ck[15], ck[17] = ground_t, since
-            if landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0:
+            if idle:
                 # idle on the ground (Autopilot.update): idle rotors, controller reset
                 for i in range(4):
                     ctl[i], ctl[4 + i] = ck[25], 0.0
@@ -165,6 +182,22 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 for i in range(PS_N):
                     ps[i] = 0.0
                 ck[23] = 1.0
+            elif kind == KIND_MPC:
+                # AdaptivePidMpc._update_compiled on a step without a solve: the PID's outer loop, the rotor
+                # model and observer (mpc_compiled.mpc_observe), the held correction, the PID's inner loops
+                ax, ay, az = C.pid_acceleration(pp, ps, rd, ref, ctrl_dt, grounded)
+                mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt, grounded)
+                dx, dy, dz, dr = mem[mc.DELTA], mem[mc.DELTA + 1], mem[mc.DELTA + 2], mem[mc.DELTA + 3]
+                yaw_rate = ref[10] + dr if dr != 0.0 else ref[10]
+                C.pid_from_acceleration(pp, ps, rd, ref, ax + dx, ay + dy, az + dz, yaw_rate, ctrl_dt, grounded, f,
+                                        ctl)
+                for i in range(4):
+                    mem[mc.CMD + i] = ctl[i]
+                    ctl[17 + i] = mem[mc.DELTA + i]
+                ctl[14], ctl[15], ctl[16] = ax, ay, az
+                for i in range(3):
+                    ctl[21 + i] = mem[mc.D_HAT + i]
+                ck[23] = 0.0
             else:
                 C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
                 ck[23] = 0.0
@@ -191,6 +224,8 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 row[49], row[50], row[51] = ctl[11], ctl[12], ctl[13]
                 C.to_geodetic(geo, geo[16], s[0], s[1], s[2], row, 52)
                 row[55] = ck[23]
+                for i in range(10):
+                    row[56 + i] = ctl[14 + i]
                 ns += 1
         j = k - k0
         wx, wy, wz = winds[j, 0], winds[j, 1], winds[j, 2]
@@ -212,10 +247,15 @@ class FlightKernel:
     def __init__(self, sim) -> None:
         self.sim = sim
         self.smp = np.zeros((MAX_STRETCH // max(sim.sample_div, 1) + 2, NS))
-        self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(14)
+        self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(24)
         self.ck, self.clock, self.wind_last = np.zeros(CK_N), np.zeros(1), np.zeros(3)
         self.ps, self.bw, self.bm = np.zeros(C.PS_N), np.zeros(BW_N), np.zeros(C.BM_N)
-        self.ctrl = sim.autopilot.controller
+        self.ctrl = ctrl = sim.autopilot.controller
+        self.mpc = type(ctrl) is AdaptivePidMpc  # its compiled upper level (flight_kernel_for)
+        self.kind = KIND_MPC if self.mpc else KIND_PID
+        self.pid = ctrl.pid if self.mpc else ctrl  # the PidCascade whose kernels run (pid_state, pack_pid)
+        self._no_mem = (np.zeros(mc.MEM_SIZE), np.zeros(mc.CFG_SIZE))
+        self._mpc_stop = -1  # the step at which the last stretch stopped for an MPC solve (EXIT_MPC)
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
         self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
         self._el = None  # (element, its t0, packed, its stage sample, end time)
@@ -234,11 +274,12 @@ class FlightKernel:
         sim = self.sim
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
-                    self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo)
+                    self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
+                    KIND_PID, *self._no_mem)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params
-        self.pp = C.pack_pid(self.ctrl)
+        self.pp = C.pack_pid(self.pid)
         ck = self.ck
         ck[3], ck[4] = float(p["FD_FAIL_R"] > 0), math.radians(p["FD_FAIL_R"])
         ck[5], ck[6] = float(p["FD_FAIL_P"] > 0), math.radians(p["FD_FAIL_P"])
@@ -258,7 +299,7 @@ class FlightKernel:
             return None
         if type(sim.estimator) is not PassThroughEstimator or sim.autopilot.controller is not self.ctrl:
             return None
-        return sim.autopilot.stretch_element()
+        return sim.autopilot.stretch_element(sim.dt_s * sim.ctrl_div)
 
     def _element(self, el):
         """(packed element, its stage sample, end time), cached while the element and its start stay."""
@@ -285,6 +326,8 @@ class FlightKernel:
     def run(self, end: int) -> int:
         """One stretch from sim.step_index (a control step) up to `end` at most; returns the steps taken."""
         sim = self.sim
+        if sim.step_index == self._mpc_stop:  # (nothing ran since: the kernel would stop here again)
+            return 0
         got = self.covered()
         if got is None:
             return 0
@@ -323,13 +366,17 @@ class FlightKernel:
         bw[:7] = sim.battery.state()
         bw[12] = 1.0 if sim.battery.faults is not None and sim.battery.faults.battery == "off" else 0.0
         bm[:7] = ap.battery.state()
-        ps[:] = C.pid_state(self.ctrl)
+        ps[:] = C.pid_state(self.pid)
+        mem, mcfg = (self.ctrl.compiled.mem, self.ctrl.compiled.cfg) if self.mpc else self._no_mem
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
         k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                     mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
-                                    self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo)
+                                    self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo,
+                                    self.kind, mem, mcfg)
         self.last_reason = reason
+        if reason == EXIT_MPC:
+            self._mpc_stop = k
         if k == k0:
             return 0
         self._commit(el, k, ns, ps, bw, bm, in_mission, reason)
@@ -341,7 +388,9 @@ class FlightKernel:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
         dt = sim.dt_s
         quad.stepped(float(self.clock[0]))
-        C.set_pid_state(self.ctrl, ps)
+        C.set_pid_state(self.pid, ps)
+        if self.mpc:
+            self.ctrl.stretch_done()
         sim.battery.set_state(bw[:7].tolist())
         ap.battery.set_state(bm[:7].tolist())
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
@@ -354,8 +403,12 @@ class FlightKernel:
             ref = el.sample(t_c)
             c = self.ctl.tolist()
             idle = ck[23] != 0.0
+            internals = {} if idle else {"a_cmd": (c[11], c[12], c[13])}
+            if self.mpc and not idle:  # AdaptivePidMpc._apply's
+                internals.update({"a_pid": (c[14], c[15], c[16]), "delta": self.ctrl.delta,
+                                  "d_hat": (c[21], c[22], c[23]), **self.ctrl.stretch_internals()})
             out = ControlOutput((c[4], c[5], c[6], c[7]), (c[0], c[1], c[2], c[3]), (c[8], c[9], c[10]),
-                                {} if idle else {"a_cmd": (c[11], c[12], c[13])})
+                                internals)
             g, since = float(ck[15]), float(ck[17])
             ap.stretch_end(t_c, reading, ref, out, float(ck[9]), None if math.isnan(g) else g,
                            None if math.isnan(since) else since, idle)
@@ -378,7 +431,7 @@ class FlightKernel:
         sim = self.sim
         ref = sim.ref
         block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
-                            in_mission)
+                            in_mission, self.ctrl.stretch_internals() if self.mpc else None)
         records = None
         for sink in sim.sinks:
             on_block = getattr(sink, "on_block", None)
@@ -430,12 +483,13 @@ class SampleBlock:
     constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
     arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
 
-    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission")
+    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc")
 
     def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
-                 in_mission: bool) -> None:
+                 in_mission: bool, mpc: dict | None = None) -> None:
         self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
         self.mode, self.in_mission = mode, in_mission
+        self.mpc = mpc  # pid-mpc: the internals that stay between two solves (AdaptivePidMpc.stretch_internals)
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -444,7 +498,13 @@ class SampleBlock:
         """Built column by column: the tuples and the objects are made by C loops, not per-row bytecode."""
         c = self.rows.T.tolist()
         rep = itertools.repeat
-        internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
+        if self.mpc is None:
+            internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
+        else:  # AdaptivePidMpc._apply's, key for key
+            m = self.mpc
+            internals = [{} if idle else {"a_cmd": a, "a_pid": p, "delta": d, "d_hat": h, **m}
+                         for idle, a, p, d, h in _z(c[55], _z(c[49], c[50], c[51]), _z(c[56], c[57], c[58]),
+                                                    _z(c[59], c[60], c[61], c[62]), _z(c[63], c[64], c[65]))]
         return list(map(
             FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
             _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
@@ -471,7 +531,10 @@ def _z(*columns):
 def flight_kernel_for(sim) -> FlightKernel | None:
     """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID, ideal
     sensing, position-free wind with a series), else None; the state is checked again at every stretch."""
-    if not hasattr(sim.quad, "run_period") or type(sim.autopilot.controller) is not PidCascade:
+    ctrl = sim.autopilot.controller
+    if not hasattr(sim.quad, "run_period"):
+        return None
+    if type(ctrl) is not PidCascade and not (type(ctrl) is AdaptivePidMpc and ctrl.compiled is not None):
         return None
     w = sim.wind
     if not getattr(w, "position_free", False) or not hasattr(w, "series_mps"):
