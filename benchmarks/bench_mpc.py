@@ -1,7 +1,7 @@
 """Benchmark of the adaptive PID-based MPC (not a test): the Python + OSQP step against the compiled one.
 
   .venv/bin/python benchmarks/bench_mpc.py [--wind table4] [--seed 1] [--plan missions/paper_table1.plan]
-                                           [--repeat 3] [--no-compile] [--json OUT.json]
+                                           [--repeat 3] [--no-compile] [--loop-only] [--json OUT.json]
 
 1. Headless flights (the same code path as `sitl fly`), one after the other in this process: pid, pid-mpc with
    MPC_QP_SOLVER 0 (Python observer/state/vectors, exact check, OSQP) and 1 (mpc_compiled.py kernels, dual
@@ -13,8 +13,14 @@
    parameter vector theta, in flight order, the reference's `vectors_theta` + `solve_exact` (OSQP
    warm-started as in the flight) against the compiled `solve_theta` (q/l/u, exact check, dual active set),
    median and p99 over the binding QPs and over all; dual iterations with and without the warm preference.
-3. The numba compilation of the two kernels `mpc_observe` and `mpc_solve` in a fresh process with an empty
-   NUMBA_CACHE_DIR (first run), then again from the cache it wrote (warm start), wall and CPU seconds.
+3. The flight loop of pid-mpc compiled with the numba dynamics core (`sitl fly --core numba`), flown without
+   any timing wrapper: the per-period loop (every control step through AdaptivePidMpc.update) against the
+   flight kernel's stretches between solves (sitl/dynamics/flight_kernel.py; the same flight bit for bit,
+   tests/test_flight_kernel.py), simulated seconds per CPU-second, best of --repeat.
+4. The numba compilation of the two kernels `mpc_observe` and `mpc_solve` in a fresh process with an empty
+   NUMBA_CACHE_DIR (first run), then again from the cache it wrote (warm start), wall and CPU seconds; and in
+   the same way the flight kernel's `fly_stretch` (FlightKernel._warm, after the MPC and dynamics kernels of a
+   numba-core pid-mpc simulation are compiled: the compile cost the kernel path adds).
 Repeated --repeat times; the best repeat (lowest median) is shown, as machine noise only ever adds time.
 """
 
@@ -23,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
@@ -81,6 +88,26 @@ def timed_flight(plan: str, wind: str, seed: int, controller: str, solver: int =
         out["solves"] = len(ctrl.solve_ms)
         out["fallbacks"] = ctrl.fallbacks
     return out
+
+
+def loop_flight(plan: str, wind: str, seed: int, kernel: bool) -> dict:
+    """pid-mpc compiled on the numba core, no wrapper: the flight kernel's stretches or the per-period loop."""
+    from autopilot.mission.qgc import load_mission
+    from sitl.dynamics.period import step_periods
+    from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
+
+    sim = Simulation(SimConfig(mission=load_mission(plan), wind=wind, controller="pid-mpc", seed=seed,
+                               params={"MPC_QP_SOLVER": 1}, core="numba"))
+    fk = getattr(sim._period_step, "__self__", None)
+    if not kernel:
+        sim._period_step = step_periods
+    sim.sinks.append(SampleCollector())
+    cpu0 = time.process_time()
+    wall = fly_headless(sim)
+    cpu = time.process_time() - cpu0
+    return {"flight": "kernel stretches" if kernel else "per-period loop", "wall_s": wall, "cpu_s": cpu,
+            "sim_s": sim.t_s, "stretches": fk.stretches if kernel else 0,
+            "kernel_steps": fk.steps if kernel else 0, "steps": sim.step_index}
 
 
 def recorded_qps(plan: str, wind: str, seed: int, params: dict):
@@ -162,8 +189,30 @@ print(t1 - t0, c1 - c0, t2 - t1, c2 - c1)
 """
 
 
+KERNEL_PROBE = """
+import time
+from pathlib import Path
+from autopilot.mission.qgc import load_mission
+from sitl.dynamics.flight_kernel import FlightKernel
+from sitl.dynamics.period import step_periods
+from sitl.sim import SimConfig, Simulation, fly_headless
+warm = FlightKernel._warm
+FlightKernel._warm = lambda self: None
+sim = Simulation(SimConfig(mission=load_mission(Path("missions") / "paper_table1.plan"), wind="table4",
+                           controller="pid-mpc", params={"MPC_QP_SOLVER": 1}, core="numba"))
+fk = sim._period_step.__self__
+sim._period_step = step_periods
+fly_headless(sim, max_sim_s=3.0)  # the per-period loop: dynamics and MPC kernels compiled (or loaded)
+assert sim.autopilot.controller.solve_ms
+t0, c0 = time.perf_counter(), time.process_time()
+warm(fk)
+print(time.perf_counter() - t0, time.process_time() - c0)
+"""
+
+
 def compile_times() -> dict:
-    """First run (empty numba cache) and warm start of the compiled MPC step, in fresh processes."""
+    """First run (empty numba cache) and warm start of the compiled MPC step, in fresh processes; then, with a
+    new empty cache, of the flight kernel fly_stretch."""
     out = {}
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
@@ -173,6 +222,13 @@ def compile_times() -> dict:
             setup_wall, setup_cpu, first_wall, first_cpu = map(float, r.stdout.split())
             out[run] = {"setup_wall_s": setup_wall, "setup_cpu_s": setup_cpu, "first_step_wall_s": first_wall,
                         "first_step_cpu_s": first_cpu}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "PYTHONPATH": str(ROOT)}
+        for run in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", KERNEL_PROBE], env=env, cwd=ROOT, capture_output=True,
+                               text=True, check=True, timeout=600)
+            wall, cpu = map(float, r.stdout.split()[-2:])
+            out[f"fly_stretch {run}"] = {"wall_s": wall, "cpu_s": cpu}
     return out
 
 
@@ -187,6 +243,22 @@ def _row(name: str, s: dict, unit: str, nd: int = 1) -> None:
     print(f"| {name} ({unit}) | " + " | ".join(f"{s[q]:.{nd}f}" for q in ("mean", "median", "p99", "max")) + " |")
 
 
+def _print_compile(out: dict) -> None:
+    ct = out["compile"] = compile_times()
+    print("\n| compiled MPC step in a fresh process | set-up wall s | set-up CPU s | first step wall s | "
+          "first step CPU s |")
+    print("|---|---|---|---|---|")
+    for k in ("cold", "warm"):
+        v = ct[k]
+        print(f"| {k} numba cache | {v['setup_wall_s']:.2f} | {v['setup_cpu_s']:.2f} | "
+              f"{v['first_step_wall_s']:.2f} | {v['first_step_cpu_s']:.2f} |")
+    print("\n| flight kernel fly_stretch (FlightKernel._warm) in a fresh process | wall s | CPU s |")
+    print("|---|---|---|")
+    for k in ("cold", "warm"):
+        v = ct[f"fly_stretch {k}"]
+        print(f"| {k} numba cache | {v['wall_s']:.2f} | {v['cpu_s']:.2f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plan", default=str(ROOT / "missions" / "paper_table1.plan"))
@@ -195,8 +267,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-compile", action="store_true", help="skip the cold-cache compilation probe")
     ap.add_argument("--json", metavar="OUT.json")
+    ap.add_argument("--loop-only", action="store_true", help="only the numba-core flight loop table (3) and the "
+                    "compile probes (4)")
     a = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
+    print(f"# bench_mpc on {platform.machine()}, {os.cpu_count()} CPUs, load average at the start "
+          f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
+    loop_flight(a.plan, a.wind, a.seed, True)  # the flight kernel compiled / loaded before any timing
+    loops: dict[str, dict] = {}
+    for _ in range(max(1, a.repeat)):
+        for kernel in (False, True):
+            r = loop_flight(a.plan, a.wind, a.seed, kernel)
+            if r["flight"] not in loops or r["cpu_s"] < loops[r["flight"]]["cpu_s"]:
+                loops[r["flight"]] = r
+    print(f"## pid-mpc compiled, numba core, {Path(a.plan).name}, wind {a.wind}, seed {a.seed} "
+          f"(best of {a.repeat})\n")
+    print("| flight loop | wall s | CPU s | sim s | sim s per CPU-s | stretches | steps in stretches |")
+    print("|---|---|---|---|---|---|---|")
+    for r in loops.values():
+        print(f"| {r['flight']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['sim_s']:.1f} | "
+              f"{r['sim_s'] / r['cpu_s']:.1f} | {r['stretches']} | {r['kernel_steps']} of {r['steps']} |")
+    lp, lk = loops["per-period loop"], loops["kernel stretches"]
+    print(f"\nkernel stretches / per-period loop: {(lk['sim_s'] / lk['cpu_s']) / (lp['sim_s'] / lp['cpu_s']):.2f}x "
+          f"sim s per CPU-s, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}\n")
+    out: dict = {"loop": loops, "load_average_start": load0}
+    if a.loop_only:
+        if not a.no_compile:
+            _print_compile(out)
+        if a.json:
+            Path(a.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+        return 0
     timed_flight(a.plan, a.wind, a.seed, "pid-mpc", 1)  # the kernels compiled / loaded before any timing
     best: dict[str, dict] = {}
     for _ in range(max(1, a.repeat)):
@@ -242,15 +342,9 @@ def main(argv: list[str] | None = None) -> int:
         rb, cb = r["ref_us_binding"], r["compiled_us_binding"]
         print(f"\nbinding QPs, reference / compiled: median {rb['median'] / cb['median']:.1f}x, "
               f"p99 {rb['p99'] / cb['p99']:.1f}x")
-    out = {"flights": best, "qps": qps, "load_average_start": load0}
+    out.update({"flights": best, "qps": qps})
     if not a.no_compile:
-        ct = out["compile"] = compile_times()
-        print("\n| compiled MPC step in a fresh process | set-up wall s | set-up CPU s | first step wall s | "
-              "first step CPU s |")
-        print("|---|---|---|---|---|")
-        for k, v in ct.items():
-            print(f"| {k} numba cache | {v['setup_wall_s']:.2f} | {v['setup_cpu_s']:.2f} | "
-                  f"{v['first_step_wall_s']:.2f} | {v['first_step_cpu_s']:.2f} |")
+        _print_compile(out)
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
