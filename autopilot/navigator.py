@@ -4,7 +4,8 @@ Items are taken in order. DO_CHANGE_SPEED sets the speed of the legs that follow
 2 climb, 3 descent). Runs of NAV_WAYPOINT items with no hold time are flown through as one chain (quintic
 legs with via velocities); the chain stops at a waypoint with a hold time, at the last item, and before any
 other item. NAV_TAKEOFF flies from where the vehicle is to the item (stage `takeoff`); NAV_LAND flies to the
-item's point on the ground and touches down (stage `landing`); NAV_RETURN_TO_LAUNCH climbs to RTL_RETURN_ALT,
+item's point on the ground and touches down (stage `landing`: one descending leg when the approach is at least
+45 degrees steep, else level to above the point first, as PX4's MOVE_TO_LAND); NAV_RETURN_TO_LAUNCH climbs to RTL_RETURN_ALT,
 flies home and lands. NAV_LOITER_TIME holds p1 s at its point, NAV_LOITER_UNLIM holds there for good,
 NAV_DELAY holds p1 s where the vehicle is, DO_JUMP repeats (p2 times) from item p1. Camera and gimbal items
 are skipped. A stop point counts as reached when its leg's reference has ended and the vehicle is within the
@@ -234,7 +235,10 @@ class MissionNavigator:
                 break
             if stage == "cruise":
                 seq = self._skip_same_speed(seq, passed)
-        segs = plan_chain(t, points, lim, yaw, stage, self.leg + 1, idx, yaws)
+        if stage == "landing" and len(points) == 2:
+            segs = self._landing_legs(t, points[0], points[1], lim, yaw, idx[0])
+        else:
+            segs = plan_chain(t, points, lim, yaw, stage, self.leg + 1, idx, yaws)
         while len(points) > 2:
             k = first_cutting_via(segs, points, ROUTE_TOLERANCE_M)
             if k is None:
@@ -247,6 +251,8 @@ class MissionNavigator:
         self.active = list(segs)
         self._pending_reach = []
         for s in segs[:-1]:
+            if s.item == idx[-1]:
+                continue  # the level leg of a landing: the item is reached only on the ground
             self._pending_reach.append((s, s.item, 0.0))
             self._pending_reach.extend((s, k, 0.0) for k in passed.get(s.item, ()))
         self._pending_reach.append((segs[-1], idx[-1], self._acc_radius(last)))
@@ -264,6 +270,22 @@ class MissionNavigator:
             if hold > 0:
                 self.active.append(Hold(segs[-1].t_end, end, end_yaw, hold, "hold", segs[-1].leg, idx[-1]))
         self.seq = idx[-1] + 1
+
+    def _landing_legs(self, t: float, here: Vec3, land: Vec3, lim: Limits, yaw: float, item: int) -> list[Segment]:
+        """NAV_LAND: one leg (eq. 18) from here down to the point on the ground, as the paper's stage III (P4 to
+        P5: 2 m across, 5 m down), when the approach is at least as steep as 45 degrees or within the acceptance
+        radius. A shallower approach is flown as PX4's MOVE_TO_LAND: level to above the point, then straight
+        down, so that an altitude estimate off by dz does not put the touchdown dz / slope short of the point
+        (a 15 m descent over a 724 m last leg touched down 35 m short with a 0.7 m baro/EKF bias)."""
+        d_h = math.hypot(land[0] - here[0], land[1] - here[1])
+        if d_h <= max(self.params["NAV_ACC_RAD"], here[2] - land[2]):
+            return plan_chain(t, [here, land], lim, yaw, "landing", self.leg + 1, [item])
+        above = (land[0], land[1], here[2])
+        move = plan_chain(t, [here, above], lim, yaw, "landing", self.leg + 1, [item])
+        down = plan_chain(move[-1].t_end, [above, land], lim, move[-1].yaw1, "landing", self.leg + 2, [item])
+        for s in (*move, *down):
+            s.stage_t0, s.stage_duration = t, down[-1].t_end - t
+        return move + down
 
     def _plan_return(self, t: float, pos: Vec3, yaw: float, item: int) -> None:
         segs, td = plan_return(t, pos, yaw, self.params, self.leg + 1)

@@ -127,3 +127,24 @@ def test_a_landing_item_is_reached_when_the_land_detector_says_landed():
     disarmed = [t for t, text in events if text.startswith("disarmed")]
     assert landed and disarmed and [s for _, s in reached][-1] == 3
     assert reached[-1][0] <= landed[0] < disarmed[0]
+
+
+def test_a_shallow_landing_approach_flies_level_to_above_the_point_then_descends():
+    """NAV_LAND 200 m away at 10 m height (PX4's MOVE_TO_LAND): the reference keeps its height until it is above
+    the land point, then descends vertically; the item is reported only once, on the ground. A steep approach
+    (the paper's P4 -> P5: 2 m across, 5 m down) stays a single descending leg."""
+    land = (200.0, 0.0, 0.0)
+    items = [at(0, 0, 10, NAV_TAKEOFF), at(*land, NAV_LAND)]
+    sim, col, reached = fly(items)
+    assert [s for _, s in reached] == [0, 1] and sim.autopilot.landed
+    landing = [s for s in col.samples if s.stage == "landing"]
+    descending = [s for s in landing if s.ref_pos_m[2] < 10.0 - 1e-6]
+    assert descending and all(math.hypot(s.ref_pos_m[0] - land[0], s.ref_pos_m[1] - land[1]) < 1e-6
+                              for s in descending)
+    assert math.hypot(sim.quad.pos_m[0] - land[0], sim.quad.pos_m[1] - land[1]) < 0.5
+    steep = [at(0, 0, 5, NAV_TAKEOFF), at(2, 0, 0, NAV_LAND)]
+    _, col2, _ = fly(steep)
+    legs = {s.leg for s in col2.samples if s.stage == "landing"}
+    moving_down_and_across = [s for s in col2.samples if s.stage == "landing" and 0.05 < s.ref_pos_m[0] < 1.95
+                              and s.ref_pos_m[2] < 4.9]
+    assert len(legs) == 1 and moving_down_and_across
