@@ -5,8 +5,8 @@ Items are taken in order. DO_CHANGE_SPEED sets the speed of the legs that follow
 legs with via velocities); the chain stops at a waypoint with a hold time, at the last item, and before any
 other item. NAV_TAKEOFF flies from where the vehicle is to the item (stage `takeoff`); NAV_LAND flies to the
 item's point on the ground and touches down (stage `landing`: one descending leg when the approach is at least
-45 degrees steep, else level to above the point first, as PX4's MOVE_TO_LAND); NAV_RETURN_TO_LAUNCH climbs to RTL_RETURN_ALT,
-flies home and lands. NAV_LOITER_TIME holds p1 s at its point, NAV_LOITER_UNLIM holds there for good,
+45 degrees steep, else level to above the point first, as PX4's MOVE_TO_LAND); NAV_RETURN_TO_LAUNCH climbs to
+RTL_RETURN_ALT, flies home and lands. NAV_LOITER_TIME holds p1 s at its point, NAV_LOITER_UNLIM holds there for good,
 NAV_DELAY holds p1 s where the vehicle is, DO_JUMP repeats (p2 times) from item p1. Camera and gimbal items
 are skipped. A stop point counts as reached when its leg's reference has ended and the vehicle is within the
 acceptance radius (p2, else NAV_ACC_RAD); until then the reference waits there.
