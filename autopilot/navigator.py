@@ -33,6 +33,7 @@ from autopilot.mission.model import (
     Mission,
     MissionItem,
 )
+from autopilot.mission.path import land_approach
 from autopilot.types import RefSample, Vec3
 
 ROUTE_TOLERANCE_M = 0.75  # a fly-through chain may leave the straight legs by at most this much
@@ -277,10 +278,10 @@ class MissionNavigator:
         radius. A shallower approach is flown as PX4's MOVE_TO_LAND: level to above the point, then straight
         down, so that an altitude estimate off by dz does not put the touchdown dz / slope short of the point
         (a 15 m descent over a 724 m last leg touched down 35 m short with a 0.7 m baro/EKF bias)."""
-        d_h = math.hypot(land[0] - here[0], land[1] - here[1])
-        if d_h <= max(self.params["NAV_ACC_RAD"], here[2] - land[2]):
+        approach = land_approach(here, land, self.params["NAV_ACC_RAD"])
+        if len(approach) == 1:
             return plan_chain(t, [here, land], lim, yaw, "landing", self.leg + 1, [item])
-        above = (land[0], land[1], here[2])
+        above = approach[0]
         move = plan_chain(t, [here, above], lim, yaw, "landing", self.leg + 1, [item])
         down = plan_chain(move[-1].t_end, [above, land], lim, move[-1].yaw1, "landing", self.leg + 2, [item])
         for s in (*move, *down):

@@ -25,6 +25,7 @@ from autopilot.mission.model import (
     Mission,
     MissionItem,
 )
+from autopilot.mission.path import land_approach
 
 Vec3 = tuple[float, float, float]
 POSITION_ITEMS = (NAV_TAKEOFF, NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_LAND)
@@ -111,8 +112,12 @@ def planned_path(m: Mission, home: Vec3, rtl_alt_m: float = 10.0, returns: bool 
             here = _return(pts, here, rtl_alt_m)
             landed = True
         elif it.command in POSITION_ITEMS:
-            here = item_enu(it, here, home)
-            pts.append(here)
+            nxt = item_enu(it, here, home)
+            if it.command == NAV_LAND:
+                pts.extend(land_approach(here, nxt))  # as the navigator flies it (NAV_ACC_RAD default)
+            else:
+                pts.append(nxt)
+            here = nxt
             landed = it.command == NAV_LAND
         seq += 1
     if returns is None:

@@ -43,8 +43,10 @@ def test_open_pattern_legs_end_at_the_land_point():
                  _wp(100, 0, 10), _wp(100, 50, 10), _wp(150, 50, 0, NAV_LAND)])
     p = planned_path(m, HOME)
     assert ending(m) == "land"
-    assert len(p.points) == 5
+    assert len(p.points) == 6  # home, take-off, 2 waypoints, above the land point (50 m across, 10 m down), land
+    assert math.dist(p.points[-2], (150, 50, 10)) < 0.01
     assert math.dist(p.end, (150, 50, 0)) < 0.01
+    assert p.deviation_m((125.0, 50.0, 10.0)) < 0.01  # the level leg to above the land point
     assert p.deviation_m((50.0, 0.0, 10.0)) < 0.01  # on the first cruise leg
     assert abs(p.deviation_m((50.0, -3.0, 14.0)) - 5.0) < 0.01  # 3 m south, 4 m up: 5 m off
     assert abs(p.deviation_m((0.0, 0.0, 5.0))) < 0.01  # on the take-off climb
@@ -76,7 +78,8 @@ def test_do_jump_legs_are_unrolled():
     m = Mission([_wp(0, 0, 5, NAV_TAKEOFF), _wp(100, 0, 5), _wp(100, 100, 5),
                  MissionItem(DO_JUMP, FRAME_MISSION, 1.0, 1.0, 0, 0, 0, 0, 0), _wp(0, 0, 0, NAV_LAND)])
     p = planned_path(m, HOME)
-    assert len(p.points) == 1 + 3 + 2 + 1  # home, 3 items, the repeat of items 1-2, land
+    # home, 3 items, the repeat of items 1-2, land (141 m across, 5 m down: level to above home, then down)
+    assert len(p.points) == 1 + 3 + 2 + 2 and math.dist(p.points[-2], (0.0, 0.0, 5.0)) < 0.01
     # the jump's leg back from (100, 100) to (100, 0) is one of the legs
     assert p.deviation_m((100.0, 50.0, 5.0)) < 0.01
 
