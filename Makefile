@@ -30,7 +30,9 @@ browser:
 demo: $(STAMP)
 	$(BIN)/python -m sitl.demo --out $(DEMO_OUT)
 
-TEST_WORKERS ?= auto
+# one worker more than cores: the end-to-end tests spend part of their time waiting on sim-time pacing and on
+# peers, and the extra worker fills it (measured side by side on 2 cores: -n 3 258 s, -n 2 298 s, 503 tests)
+TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print((os.cpu_count() or 1) + 1)')
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
