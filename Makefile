@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 DEMO_OUT ?= demo-out
 
-.PHONY: demo test bench lint venv clean browser
+.PHONY: demo test bench lint venv clean browser warm
 
 venv: $(STAMP)
 
@@ -14,7 +14,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	@$(MAKE) --no-print-directory browser
+	@$(MAKE) --no-print-directory warm
 	touch $(STAMP)
+
+# numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): three short
+# headless flights at set-up (the flight kernel with pid and with the compiled MPC, the per-period kernel with
+# realistic sensing) so that neither the first `sitl fly --core numba` nor the suite pays the ~20 CPU-s
+warm:
+	@echo "compiling the numba kernels (cached in the source tree)"
+	@for args in "--controller pid --sensors ideal" "--controller pid-mpc --sensors ideal --param MPC_QP_SOLVER=1" \
+	    "--controller pid"; do \
+	  $(BIN)/sitl fly missions/paper_table1.plan --core numba $$args --quiet >/dev/null || exit 1; done
 
 # Debian's chromium for tests/test_report_browser.py, installed with the rest of the set-up (as root, with
 # apt-get, only when absent) so that `make test` does not spend its first half-minute in apt-get; the test's
