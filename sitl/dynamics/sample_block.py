@@ -1,0 +1,60 @@
+"""The sample rows of one compiled stretch (sitl/dynamics/flight_kernel.py writes them, NS columns in the order
+given there) as the sinks take them: FlightSample objects for the reference's sinks, arrays for the metrics."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from sitl.sample import FlightSample
+
+
+class SampleBlock:
+    """Consecutive samples of one compiled stretch as the kernel wrote them (rows of NS columns) with what is
+    constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
+    arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
+
+    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc")
+
+    def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
+                 in_mission: bool, mpc: dict | None = None) -> None:
+        self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
+        self.mode, self.in_mission = mode, in_mission
+        self.mpc = mpc  # pid-mpc: the internals that stay between two solves (AdaptivePidMpc.stretch_internals)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def records(self) -> list[FlightSample]:
+        """Built column by column: the tuples and the objects are made by C loops, not per-row bytecode."""
+        c = self.rows.T.tolist()
+        rep = itertools.repeat
+        if self.mpc is None:
+            internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
+        else:  # AdaptivePidMpc._apply's, key for key
+            m = self.mpc
+            internals = [{} if idle else {"a_cmd": a, "a_pid": p, "delta": d, "d_hat": h, **m}
+                         for idle, a, p, d, h in _z(c[55], _z(c[49], c[50], c[51]), _z(c[56], c[57], c[58]),
+                                                    _z(c[59], c[60], c[61], c[62]), _z(c[63], c[64], c[65]))]
+        return list(map(
+            FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
+            _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
+            _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
+            _z(c[28], c[29], c[30]), rep(self.stage), rep(self.leg), rep(self.heading_rad), _z(c[31], c[32], c[33]),
+            _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
+            _z(c[45], c[46], c[47], c[48]), rep(True), rep(self.mode), rep(self.in_mission), internals))
+
+    def series(self):
+        from autopilot.mission.metrics import FlightSeries
+
+        r, n = self.rows, len(self.rows)
+        return FlightSeries(
+            t_s=r[:, 0].copy(), pos_m=r[:, 1:4].copy(), ref_pos_m=r[:, 18:21].copy(), euler_rad=r[:, 11:14].copy(),
+            att_sp_rad=r[:, 28:31].copy(), ref_yaw_rad=r[:, 27].copy(), heading_rad=np.full(n, self.heading_rad),
+            u=r[:, 37:41].copy(), rotor_radps=r[:, 41:45].copy(), wind_mps=r[:, 31:34].copy(),
+            on_ground=r[:, 17] != 0.0, in_mission=np.full(n, self.in_mission, dtype=bool), stage=[self.stage] * n)
+
+
+def _z(*columns):
+    return zip(*columns, strict=True)
