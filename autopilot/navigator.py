@@ -278,15 +278,14 @@ class MissionNavigator:
         radius. A shallower approach is flown as PX4's MOVE_TO_LAND: level to above the point, then straight
         down, so that an altitude estimate off by dz does not put the touchdown dz / slope short of the point
         (a 15 m descent over a 724 m last leg touched down 35 m short with a 0.7 m baro/EKF bias)."""
-        approach = land_approach(here, land, self.params["NAV_ACC_RAD"])
-        if len(approach) == 1:
-            return plan_chain(t, [here, land], lim, yaw, "landing", self.leg + 1, [item])
-        above = approach[0]
-        move = plan_chain(t, [here, above], lim, yaw, "landing", self.leg + 1, [item])
-        down = plan_chain(move[-1].t_end, [above, land], lim, move[-1].yaw1, "landing", self.leg + 2, [item])
-        for s in (*move, *down):
-            s.stage_t0, s.stage_duration = t, down[-1].t_end - t
-        return move + down
+        points = [here, *land_approach(here, land, self.params["NAV_ACC_RAD"])]
+        segs: list[Segment] = []
+        for a, b in zip(points, points[1:], strict=False):  # each leg from rest to rest
+            t0, yaw0 = (segs[-1].t_end, segs[-1].yaw1) if segs else (t, yaw)
+            segs += plan_chain(t0, [a, b], lim, yaw0, "landing", self.leg + 1 + len(segs), [item])
+        for s in segs:
+            s.stage_t0, s.stage_duration = t, segs[-1].t_end - t
+        return segs
 
     def _plan_return(self, t: float, pos: Vec3, yaw: float, item: int) -> None:
         segs, td = plan_return(t, pos, yaw, self.params, self.leg + 1)

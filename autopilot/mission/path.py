@@ -6,14 +6,17 @@ import math
 
 from autopilot.mission.geo import LocalFrame
 from autopilot.mission.model import AMSL_FRAMES, NAV_LAND, NAV_RETURN_TO_LAUNCH, POSITION_COMMANDS, Mission
+from autopilot.params import PARAMS_BY_NAME
 
 
 def land_approach(here: tuple[float, float, float], land: tuple[float, float, float],
-                  acc_radius_m: float = 2.0) -> list[tuple[float, float, float]]:
+                  acc_radius_m: float | None = None) -> list[tuple[float, float, float]]:
     """The points a NAV_LAND leg flies through from `here` (ENU m) to `land`: straight down to it (the paper's
     stage III, P4 -> P5) when the approach is at least 45 degrees steep or within the acceptance radius, else
     level to above the point first (PX4's MOVE_TO_LAND). The navigator, the ground's planned path and the
-    log's path all take it from here."""
+    log's path all take it from here. acc_radius_m: NAV_ACC_RAD (default: the parameter table's)."""
+    if acc_radius_m is None:
+        acc_radius_m = float(PARAMS_BY_NAME["NAV_ACC_RAD"].default)
     d_h = math.hypot(land[0] - here[0], land[1] - here[1])
     if d_h <= max(acc_radius_m, here[2] - land[2]):
         return [land]
