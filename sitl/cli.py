@@ -54,7 +54,10 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
                    help="dynamics core: python (reference) or numba (compiled); default $SITL_CORE or python")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser; given the command line, only the plugged sub-command it names is imported (its
+    module may pull in pymavlink, MCAP or dask: a headless `sitl fly` need not pay for them). The others get a
+    placeholder with their one-line help, so `sitl --help` still lists every command."""
     ap = argparse.ArgumentParser(prog="sitl", description="MAVLink SITL quadcopter emulator")
     sub = ap.add_subparsers(dest="cmd", required=True)
     fly = sub.add_parser("fly", help="fly a plan headless, as fast as the CPU allows")
@@ -66,7 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
     fly.add_argument("--quiet", action="store_true", help="print nothing but errors")
     prm = sub.add_parser("params", help="print the parameter table")
     prm.add_argument("--markdown", action="store_true", help="as a markdown table")
-    for cmd, (modname, adder, runner) in PLUGGED_COMMANDS.items():
+    wanted = _named_command(argv)
+    for cmd, (modname, adder, runner, summary) in PLUGGED_COMMANDS.items():
+        if wanted is not None and cmd != wanted:
+            sub.add_parser(cmd, help=summary, add_help=False)  # never parsed: its module was not imported
+            continue
         try:
             mod = importlib.import_module(modname)
         except ImportError:
@@ -77,13 +84,30 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-# sub-commands that live beside their subsystem: name -> (module, add_subparser, run)
+def _named_command(argv: list[str] | None) -> str | None:
+    """The sub-command the command line names (its first word not an option), or None: import them all."""
+    if argv is None:
+        return None
+    for a in argv:
+        if not a.startswith("-"):
+            return a
+        if a in ("-h", "--help"):
+            return None
+    return None
+
+
+# sub-commands that live beside their subsystem: name -> (module, add_subparser, run, one-line help)
 PLUGGED_COMMANDS = {
-    "run": ("sitl.vehicle", "add_run_subparser", "run_vehicle_command"),
-    "wind": ("sitl.wind.cli", "add_wind_subparser", "run_wind_command"),
-    "compare": ("sitl.compare", "add_compare_subparser", "run_compare_command"),
-    "log": ("sitl.recorder", "add_log_subparser", "run_log_command"),
-    "campaign": ("sitl.campaign", "add_campaign_subparser", "run_campaign_command"),
+    "run": ("sitl.vehicle", "add_run_subparser", "run_vehicle_command",
+            "the MAVLink vehicle (PX4-like SITL over UDP, for MAVSDK and QGC)"),
+    "wind": ("sitl.wind.cli", "add_wind_subparser", "run_wind_command",
+             "wind scenarios: plot, fit from observations, list built-ins"),
+    "compare": ("sitl.compare", "add_compare_subparser", "run_compare_command",
+                "PID vs PID-MPC over seeds: markdown table and Fig. 11"),
+    "log": ("sitl.recorder", "add_log_subparser", "run_log_command",
+            "flight-log tools (recover a truncated MCAP, show its contents)"),
+    "campaign": ("sitl.campaign", "add_campaign_subparser", "run_campaign_command",
+                 "Monte-Carlo flights over seeds (dask.distributed)"),
 }
 _RUNNERS: dict = {}
 
@@ -277,8 +301,9 @@ def _join_negative_values(argv: list[str]) -> list[str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(_join_negative_values(list(sys.argv[1:] if argv is None else argv)))
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    parser = build_parser(argv)
+    args = parser.parse_args(argv)
     handlers = {"fly": cmd_fly, "params": cmd_params}
     try:
         if args.cmd in handlers:

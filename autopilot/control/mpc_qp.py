@@ -39,12 +39,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from autopilot.control.mpc_model import ChannelModel, CondensedChannel, block_matrix, condense
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 TILT_SIDES = 8
 CHANNELS = ("x", "y", "z", "yaw")
@@ -93,6 +95,8 @@ def _pattern_values(dense: np.ndarray, pattern: sp.csc_matrix) -> np.ndarray:
 
 def _csc(dense: np.ndarray, mask: np.ndarray) -> sp.csc_matrix:
     """CSC matrix with the structural pattern `mask` (explicit zeros kept) and the values of `dense`."""
+    import scipy.sparse as sp
+
     pat = sp.csc_matrix(mask.astype(float))
     pat.sort_indices()
     out = pat.copy()
@@ -111,7 +115,7 @@ class MpcQp:
         self.block_start = np.array([int(np.argmax(self.M[:, j] > 0)) for j in range(self.nu)])
         self.n_var = 4 * self.nu
         self._build(models)
-        self._setup()
+        self._solver = None  # OSQP, set up at its first use (the compiled upper level never needs it)
 
     # ------------------------------------------------------------------ matrices
     def _build(self, models: dict[str, ChannelModel]) -> None:
@@ -226,16 +230,27 @@ class MpcQp:
             return
         self.cfg = cfg
         self._build(models)
-        self.solver.update(Px=_pattern_values(self.P_dense, self._P_pat), Ax=_pattern_values(self.A_dense, self._A_pat))
-        self.solver.update_settings(time_limit=_time_limit(cfg), eps_abs=cfg.eps, eps_rel=cfg.eps)
+        if self._solver is not None:
+            self._solver.update(Px=_pattern_values(self.P_dense, self._P_pat),
+                                Ax=_pattern_values(self.A_dense, self._A_pat))
+            self._solver.update_settings(time_limit=_time_limit(cfg), eps_abs=cfg.eps, eps_rel=cfg.eps)
+
+    @property
+    def solver(self):
+        """The OSQP instance (osqp and scipy are imported, and the solver set up, at the first use)."""
+        if self._solver is None:
+            self._setup()
+        return self._solver
 
     def _setup(self) -> None:
+        import osqp
+
         cfg = self.cfg
         P = _csc(self.P_dense, self.P_mask)
         A = _csc(self.A_dense, self.A_mask)
         self._P_pat, self._A_pat = P, A
-        self.solver = osqp.OSQP()
-        self.solver.setup(P, np.zeros(self.n_var), A, self.l, self.u, verbose=False, warm_starting=True,
+        self._solver = osqp.OSQP()
+        self._solver.setup(P, np.zeros(self.n_var), A, self.l, self.u, verbose=False, warm_starting=True,
                           polishing=False, eps_abs=cfg.eps, eps_rel=cfg.eps, max_iter=cfg.max_iter,
                           check_termination=5, adaptive_rho_interval=25, time_limit=_time_limit(cfg))
 
