@@ -68,16 +68,21 @@ class Commander:
         return dl or self.battery.charge_state >= WARNING_CRITICAL or self.position_lost
 
     # ------------------------------------------------------------------ compiled stretches (autopilot/stretch.py)
-    def stretch_inputs(self) -> tuple[bool, bool, float, int] | None:
-        """None if a failsafe timer could act in flight without a threshold the compiled core checks (a live
-        data link or offboard timer, a breach or lost position being handled); else (fence inert: no check can
-        ever act, failure detector armed, next fence check time, battery level already announced)."""
-        if (self.gcs_seen_t is not None and not self.dl_lost) or self.fence_breached or self.position_lost:
+    def stretch_inputs(self) -> tuple[bool, bool, float, int, float] | None:
+        """None if a failsafe timer could act in flight without a threshold the compiled core checks (a breach
+        or lost position being handled); else (fence inert: no check can ever act, failure detector armed, next
+        fence check time, battery level already announced, the sim time from which the data-link check could
+        act: the last ground-station heartbeat + COM_DL_LOSS_T, inf without a live link). The compiled core
+        stops before that time; a heartbeat between two stretches moves it."""
+        if self.fence_breached or self.position_lost:
             return None
         p = self.params
         inert = int(p["GF_ACTION"]) == 0 or (p["GF_MAX_HOR_DIST"] <= 0 and p["GF_MAX_VER_DIST"] <= 0
                                              and not self.ap.mission.fence)
-        return inert, not self.fd_tripped, self._fence_next_t, self._bat_level
+        link_t = math.inf
+        if self.gcs_seen_t is not None and not self.dl_lost:
+            link_t = self.gcs_seen_t + p["COM_DL_LOSS_T"] * self.link_time_scale
+        return inert, not self.fd_tripped, self._fence_next_t, self._bat_level, link_t
 
     def stretch_done(self, fence_next_t: float) -> None:
         """After a compiled stretch of control steps in flight, none of which tripped a check: the timers as

@@ -200,7 +200,7 @@ PARAM_TABLE: tuple[ParamDef, ...] = (
     _p("MPC_DA_MAX", R, 6.0, 0.0, 30.0, "m/s^2", "Bound on the MPC correction to the PID acceleration"),
     _p("MPC_DYAW_MAX", R, 0.5, 0.0, 10.0, "rad/s", "Bound on the MPC correction to the yaw-rate setpoint"),
     _p("MPC_QP_EXACT", I, 1, 0, 1, "", "QP: exact unconstrained solution when it is feasible, else OSQP (0: OSQP)"),
-    _p("MPC_QP_SOLVER", I, 0, 0, 1, "", "MPC step: 0 Python + OSQP (reference), 1 compiled kernels + dual active set"),
+    _p("MPC_QP_SOLVER", I, 1, 0, 1, "", "MPC step: 1 compiled kernels + dual active set (exact), 0 Python + OSQP"),
 ) + tuple(_p(*row) for row in SENSING_ROWS)  # sensors, estimator, failure injection (params_sensing.py)
 
 PARAMS_BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAM_TABLE}

@@ -7,15 +7,17 @@ the flight software would leave its state as it is, or change it only in the way
 - land detector: its ground timer is kept by the kernel, which stops before a landing or a lift-off would be
   confirmed; landed with the reference not above the vehicle it idles the rotors as the reference does, and
   stops before the auto-disarm (COM_DISARM_LAND) would act;
-- commander: no auto-disarm (flying), no live data-link or offboard timer, no fence breach being handled and a
+- commander: no auto-disarm (flying), no fence breach being handled and a
   fence that cannot act (else the kernel stops at each 0.1 s fence check), position valid (ideal sensing);
   the battery level and the failure detector's thresholds are checked by the kernel, which stops before the
-  step at which either would act;
+  step at which either would act; with a ground station linked the kernel stops before the sim time at which
+  the data-link timeout (COM_DL_LOSS_T after its last heartbeat) could act; OFFBOARD is another mode;
 - navigator: the active element is a Segment, a Hold or a Touchdown and its end not reached (the kernel stops
   at its end: waypoint acceptance, the next leg and every stage change stay the reference's); its touchdown
   timer is kept by the kernel, which stops before it would confirm the landing;
 - mode MISSION with no ROI; the PID controller, or pid-mpc with its compiled upper level when
-  `AdaptivePidMpc.stretch_ready` holds (MPC_QP_SOLVER 1, no wall-time budget, no late correction pending): the
+  `AdaptivePidMpc.stretch_ready` holds (MPC_QP_SOLVER 1, no late correction pending; a real-time vehicle's
+  wall-time budget acts only on the solve steps, which the reference takes): the
   kernel runs its control steps without a solve (rotor model, observer, the held correction, eq. 13 around it)
   and stops before every step with a solve due, which the reference then takes.
 

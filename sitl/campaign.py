@@ -186,7 +186,7 @@ def add_campaign_subparser(subparsers):
     p.add_argument("--sensors", default="ideal", choices=["ideal", "realistic"],
                    help="ideal: the true state (the paper's assumption; default); realistic: sensor models + EKF")
     p.add_argument("--core", choices=["python", "numba"], default=None,
-                   help="dynamics core in the workers (default $SITL_CORE or python)")
+                   help="core in the workers: numba or python (default $SITL_CORE or numba)")
     return p
 
 

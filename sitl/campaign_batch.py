@@ -36,7 +36,7 @@ class FlightSpec:
     controller: str = "pid-mpc"
     params: dict = field(default_factory=dict)
     sensors: str = "ideal"  # the paper's assumption; `--sensors realistic` adds the sensor models and EKF
-    core: str | None = None  # None: $SITL_CORE or python (SimConfig's default)
+    core: str | None = None  # None: $SITL_CORE or numba (SimConfig's default)
     dt_s: float = 0.001
 
     @property

@@ -51,7 +51,8 @@ def _add_common_flight_args(p: argparse.ArgumentParser, default_controller: str 
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
                    help="serve the flight live to Foxglove (WebSocket; default 127.0.0.1:8765)")
     p.add_argument("--core", choices=["python", "numba"], default=None,
-                   help="dynamics core: python (reference) or numba (compiled); default $SITL_CORE or python")
+                   help="numba (compiled, the reference's results) or python (the readable reference, step by "
+                        "step); default $SITL_CORE or numba")
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:

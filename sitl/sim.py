@@ -55,9 +55,10 @@ class SimConfig:
     home: tuple[float, float, float] | None = None
     params: dict = field(default_factory=dict)
     mission_name: str = ""
-    # dynamics core: "python" (the readable reference) or "numba" (compiled, sitl/dynamics/kernels.py; equal
-    # results); the default comes from SITL_CORE
-    core: str = field(default_factory=lambda: os.environ.get("SITL_CORE", "python"))
+    # core: "numba" (compiled: sitl/dynamics/kernels.py, the per-period loop and the flight kernel; the
+    # reference's results, tests/test_compiled_core.py and test_flight_kernel.py) or "python" (the readable
+    # reference, step by step); the default comes from SITL_CORE, else numba
+    core: str = field(default_factory=lambda: os.environ.get("SITL_CORE", "numba"))
     sensors: str = "ideal"  # ideal (the paper's: the state itself) | realistic (sensor models + EKF)
     faults: list[FaultSpec] = field(default_factory=list)  # scheduled failures (`--inject`), sim times
 

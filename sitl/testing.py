@@ -212,7 +212,7 @@ def link_fault_args(link_faults: dict | None, link_seed: int | None, ports: Sequ
 
 def sitl_run_command(plan: str | os.PathLike | None, wind: str, speed: float, controller: str | None, seed: int,
                      home: tuple[float, float, float] | str | None, log_path: str | os.PathLike | None,
-                     links: Sequence[str], extra_args: Sequence[str] = ()) -> list[str]:
+                     links: Sequence[str], extra_args: Sequence[str] = (), core: str | None = None) -> list[str]:
     """The `sitl run` command line (run with this interpreter, so the test's venv is the vehicle's)."""
     cmd = [sys.executable, "-m", "sitl.cli", "run", "--wind", str(wind), "--speed", f"{speed:g}",
            "--seed", str(int(seed))]
@@ -227,6 +227,8 @@ def sitl_run_command(plan: str | os.PathLike | None, wind: str, speed: float, co
         cmd.append(f"--home={text}")  # '=' form: argparse would take '-2.2,...' for an option
     if log_path is not None:
         cmd += ["--log", os.fspath(log_path)]
+    if core is not None:
+        cmd += ["--core", core]
     return cmd + [str(a) for a in extra_args]
 
 
@@ -236,7 +238,7 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
             log_path: str | os.PathLike | None = None, extra_args: Sequence[str] = (),
             startup_timeout_s: float = 30, stop_timeout_s: float = 15, cwd: str | os.PathLike | None = None,
             link_faults: dict | None = None, link_seed: int | None = None, link_faults_on: str = "both",
-            ) -> Iterator[SitlVehicle]:
+            core: str | None = None) -> Iterator[SitlVehicle]:
     """Run `sitl run` for the duration of a `with` block (see the module docstring).
 
     plan: QGC plan loaded at start (also sets home, unless `home` is given); wind: scenario name or .toml;
@@ -244,8 +246,9 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
     default); home: (lat, lon, alt AMSL) or "LAT,LON,ALT"; log_path: MCAP log to write; extra_args: more
     `sitl run` arguments (log_path None: the log goes to a temporary file, deleted on exit, unless the
     environment has SITL_KEEP_OUTPUT set); link_faults / link_seed / link_faults_on: a bad radio (see the
-    module docstring). Raises VehicleStartError (with the vehicle's last output) if no
-    heartbeat arrives within startup_timeout_s.
+    module docstring); core: "numba" | "python" (None: the vehicle's default, numba: a process that only
+    answers protocol questions starts about 0.5 CPU-s cheaper on "python"). Raises VehicleStartError (with
+    the vehicle's last output) if no heartbeat arrives within startup_timeout_s.
     """
     tmp_log_dir = None
     if log_path is None:  # the vehicle always logs: keep its log out of the caller's folder, and delete it after
@@ -258,7 +261,8 @@ def vehicle(plan: str | os.PathLike | None = None, wind: str = "none", speed: fl
     if on is None:
         raise ValueError(f"link_faults_on={link_faults_on!r}: expected 'both', 'mavsdk' or 'pymavlink'")
     faults = link_fault_args(link_faults, link_seed, on)
-    cmd = sitl_run_command(plan, wind, speed, controller, seed, home, log_path, links, [*faults, *extra_args])
+    cmd = sitl_run_command(plan, wind, speed, controller, seed, home, log_path, links, [*faults, *extra_args],
+                           core)
     if log_path is not None:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     out_fd, out_name = tempfile.mkstemp(prefix="sitl-run-", suffix=".out")

@@ -165,19 +165,18 @@ def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():
 MPC1 = {"MPC_QP_SOLVER": 1}  # pid-mpc's compiled upper level (autopilot/control/mpc_compiled.py)
 
 
-@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc"}, {"sensors": "realistic"},
+MPC0 = {"MPC_QP_SOLVER": 0}  # pid-mpc's reference upper level (Python + OSQP)
+
+
+@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc", "params": MPC0}, {"sensors": "realistic"},
                                  {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}},
                                  {"controller": "pid-mpc", "params": {**MPC1, "SIM_GPS_NOISE": 0.3}},
-                                 {"controller": "pid-mpc", "params": MPC1, "sensors": "realistic"},
-                                 {"controller": "pid-mpc", "params": MPC1, "realtime": True}])
+                                 {"controller": "pid-mpc", "params": MPC1, "sensors": "realistic"}])
 def test_uncovered_configurations_keep_the_per_step_loops(cfg):
-    """pid-mpc: with MPC_QP_SOLVER 0 (Python + OSQP), noisy or realistic sensing, or the wall-time budget of
-    `sitl run` (realtime) the per-step loops fly every step."""
+    """pid-mpc with MPC_QP_SOLVER 0 (Python + OSQP), noisy or realistic sensing, or wind that reads the position:
+    the per-step loops fly every step."""
     opts = {"controller": "pid", "wind": "table4", **cfg}
-    realtime = opts.pop("realtime", False)
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))
-    if realtime:
-        sim.autopilot.controller.set_realtime(True)
     step = sim._period_step
     fk = getattr(step, "__self__", None)
     if isinstance(fk, FlightKernel):  # a configuration that can change in flight: checked at every stretch
@@ -185,6 +184,31 @@ def test_uncovered_configurations_keep_the_per_step_loops(cfg):
         assert fk.stretches == 0 and sim.t_s >= 2.0
     else:
         assert step in (step_periods, None)
+
+
+def test_realtime_pid_mpc_runs_in_the_kernel_between_solves():
+    """`sitl run`'s wall-time budget (realtime) acts only on a step with a solve, which AdaptivePidMpc takes: the
+    kernel flies the steps between solves. With a budget no solve of this small QP comes near (1 s; none fell
+    back, which is checked), the first 20 s are the headless flight's, bit for bit but for solve_ms."""
+    runs = []
+    for realtime in (False, True):
+        sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba",
+                                   wind="table4", controller="pid-mpc", seed=1,
+                                   params={**MPC1, "MPC_BUDGET_MS": 1000.0}))
+        sim.autopilot.controller.set_realtime(realtime)
+        col = SampleCollector()
+        sim.sinks.append(col)
+        fly_headless(sim, max_sim_s=20.0)
+        runs.append((sim, col.samples))
+    (sa, xa), (sb, xb) = runs
+    fk = sb._period_step.__self__
+    assert sb.autopilot.controller.realtime and fk.stretches > 100 and fk.steps > 0.5 * sb.step_index
+    assert sb.autopilot.controller.solve_stats()["fallbacks"] == 0
+    assert sa.events == sb.events and len(xa) == len(xb) > 1500
+    names = [f.name for f in fields(xa[0]) if f.name != "internals"]
+    for x, y in zip(xa, xb, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+        assert _without_wall_time(x.internals) == _without_wall_time(y.internals)
 
 
 def test_flight_with_failsafe_thresholds_and_a_fault_equals_the_reference():

@@ -21,7 +21,7 @@ from sitl.testing import vehicle  # noqa: E402
 def test_vehicle_killed_in_flight_exits_ended_wrong(tmp_path: Path):
     home = (-2.2100, -80.9610, 2.0)
     plan = _short_plan(tmp_path, home, land=True)
-    with vehicle(speed=2, controller="pid", home=home, startup_timeout_s=60) as v:
+    with vehicle(speed=2, controller="pid", home=home, startup_timeout_s=60, core="python") as v:
         gcs = subprocess.Popen([sys.executable, "-m", "gcs_scripts.cli", "fly", str(plan), "--url", v.mavsdk_url,
                                 "--timeout", "120", "-q"], cwd=ROOT, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)

@@ -1,7 +1,7 @@
-"""`gcs fly` end to end against `sitl run --speed 30`: the open pattern lands at its control point, the closed
-pattern comes back home, a plan without a landing is brought home by the ground station, and a flight that
-outlasts --timeout exits 7. Where the vehicle ended is checked in the vehicle's own log (truth), not only in
-what the ground station saw."""
+"""`gcs fly` end to end against `sitl run --speed 60` (the default, compiled core): the open pattern lands at its
+control point, the closed pattern comes back home, a plan without a landing is brought home by the ground station,
+and a flight that outlasts --timeout exits 7. Where the vehicle ended is checked in the vehicle's own log (truth),
+not only in what the ground station saw."""
 
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ from sitl.testing import vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 LAND_TOLERANCE_M = 1.5
-FLY_SPEED = 30.0  # the pid vehicle holds it with MAVSDK flying; what is checked is in sim time or the log
+FLY_SPEED = 60.0  # the compiled core's pid vehicle holds it with MAVSDK flying; what is checked is in sim time or
+# the log
 
 
 def gcs(*args: str, timeout_s: float) -> subprocess.CompletedProcess:

@@ -27,7 +27,7 @@ HOME = (-0.9385, -80.7389, 3.0)
 def sitl():
     # on its pad throughout (transfers, parameters, watch, record: all on wall-clock timeouts), so real time:
     # at --speed 10 the idle vehicle's loop alone cost ~25 s of CPU over this module
-    with vehicle(speed=1, controller="pid", home=HOME, startup_timeout_s=60) as v:
+    with vehicle(speed=1, controller="pid", home=HOME, startup_timeout_s=60, core="python") as v:
         yield v
 
 

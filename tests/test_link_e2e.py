@@ -24,7 +24,8 @@ def vehicles(tmp_path):
     yield from vehicle_starter(tmp_path)
 
 
-@pytest.mark.sitl_vehicle(speed=10, controller="pid", link_faults={"loss": "in=0.3", "radio": True}, link_seed=4,
+@pytest.mark.sitl_vehicle(speed=10, controller="pid", core="python", link_faults={"loss": "in=0.3", "radio": True},
+                          link_seed=4,
                           link_faults_on="pymavlink")
 def test_fixture_radio_reports_the_bad_link(sitl_vehicle):
     assert "link faults on" in sitl_vehicle.output()
@@ -130,7 +131,7 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
             for mission in (first, second):
                 await raw.upload_mission(mission)
 
-    with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
+    with vehicle(speed=10, controller="pid", core="python", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
                                                                          "reorder": 0.02},
                  link_seed=5, link_faults_on="mavsdk", startup_timeout_s=60) as v:
         asyncio.run(asyncio.wait_for(body(v.mavsdk_url), 120))

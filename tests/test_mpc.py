@@ -237,8 +237,9 @@ def test_fallback_uses_the_pid_output_and_is_counted():
 
 
 def test_failed_solve_falls_back():
-    """The solver stops without a solution (iteration cap): PID output, counted, delta = 0 until the next solve."""
-    p = ParamStore({"MPC_BUDGET_MS": 1000.0})
+    """OSQP (MPC_QP_SOLVER 0) stops without a solution (iteration cap): PID output, counted, delta = 0 until the
+    next solve."""
+    p = ParamStore({"MPC_BUDGET_MS": 1000.0, "MPC_QP_SOLVER": 0})
     ctrl = AdaptivePidMpc(p, Airframe.from_params(p))
     ctrl._ensure_qp(0.002)
     ctrl.qp.solver.update_settings(max_iter=1)

@@ -27,7 +27,7 @@ def test_sigstop_mid_mission_is_reported_and_the_flight_lands_on_its_point(tmp_p
     home = (-2.2100, -80.9610, 2.0)
     plan = _short_plan(tmp_path, home, land=True)
     summary = tmp_path / "summary.json"
-    with vehicle(speed=10, controller="pid", home=home, startup_timeout_s=60) as v:
+    with vehicle(speed=10, controller="pid", home=home, startup_timeout_s=60, core="python") as v:
         gcs = subprocess.Popen([sys.executable, "-m", "gcs_scripts.cli", "fly", str(plan), "--url", v.mavsdk_url,
                                 "--timeout", "120", "-q", "--summary-json", str(summary),
                                 "--land-tolerance", str(LAND_TOLERANCE_M)],

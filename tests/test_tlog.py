@@ -24,7 +24,7 @@ MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"
 def session(tmp_path_factory):
     d = tmp_path_factory.mktemp("tlog")
     mcap, tlog = d / "rec.mcap", d / "rec.tlog"
-    with vehicle(speed=10, controller="pid") as v:
+    with vehicle(speed=10, controller="pid", core="python") as v:
         r = subprocess.run([sys.executable, "-m", "gcs_scripts.cli", "record", str(mcap), "--tlog", str(tlog),
                             "--duration", "3", "--url", v.mavsdk_url], cwd=ROOT, capture_output=True, text=True,
                            timeout=90)

@@ -74,12 +74,15 @@ class VehicleProcess:
 
 
 def start_vehicle(tmp_path: Path, *args: str, speed: float = 5.0, controller: str = "pid",
-                  links: int = 1) -> VehicleProcess:
+                  links: int = 1, core: str = "python") -> VehicleProcess:
+    """core: these vehicles answer protocol questions and fly short hops, where the readable core is the
+    cheaper one (numba's import and kernel loading cost a process about 0.5 CPU-s); the mission-length
+    end-to-end flights (tests/test_gcs_fly.py) fly the default, compiled core."""
     ports = [free_udp_port() for _ in range(links)]
     log = tmp_path / f"vehicle-{ports[0]}.mcap"
     out = tmp_path / f"vehicle-{ports[0]}.out"
     cmd = [sys.executable, "-m", "sitl.cli", "run", "--speed", str(speed), "--controller", controller,
-           "--log", str(log)]
+           "--log", str(log), "--core", core]
     for p in ports:
         cmd += ["--mavlink", f"udpout:127.0.0.1:{p}"]
     cmd += list(args)

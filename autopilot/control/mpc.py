@@ -264,11 +264,12 @@ class AdaptivePidMpc:
     def stretch_ready(self, dt_s: float) -> bool:
         """Whether a compiled flight driver may run this controller's control steps without a solve through
         `mpc_compiled.mpc_observe` and the PID kernels (it stops before every step with a solve due, which
-        this class then takes): the compiled upper level on, its QP set up for dt_s, no wall-time budget and
-        no late correction pending."""
+        this class then takes): the compiled upper level on, its QP set up for dt_s and no late correction
+        pending. The wall-time budget of a real-time vehicle acts only on a step with a solve, which this class
+        takes; a late solution it leaves pending keeps the next step here too."""
         c = self.compiled
         return (c is not None and self.qp is not None and not self._dirty and dt_s == self._dt_s
-                and not self.realtime and c.mem[self._mc.HAS_PENDING] == 0.0)
+                and c.mem[self._mc.HAS_PENDING] == 0.0)
 
     def stretch_done(self) -> None:
         """After a compiled stretch (it worked on the compiled arrays): the held correction as they left it."""

@@ -20,8 +20,9 @@ The sample rows carry a_PID, delta and d_hat; the rest of its log internals (the
 gains) stay as they are between two solves.
 
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: realistic
-sensors or ideal ones with noise, pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time
-budget (`sitl run`), wind that reads the position (Dryden), a live MAVLink link, other modes.
+sensors or ideal ones with noise, pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0), wind that reads
+the position (Dryden), other modes. A linked vehicle (`sitl run`) is covered: the kernel stops before the
+data-link timeout could act, and a solve's wall-time budget acts on the solve steps, which are the reference's.
 tests/test_flight_kernel.py holds whole flights equal to the reference.
 """
 
@@ -55,8 +56,8 @@ NS = 66  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
 # delta 59-62, d_hat 63-65
 RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
-CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll limit 4, fd pitch on 5,
-# pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
+CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed 2, fd roll on 3, roll limit 4,
+# fd pitch on 5, pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
 # last control time 12, samples wanted 13, landed 14, land-detector ground time 15 (NaN: none), navigator
 # touchdown timer running 16, its start 17 (NaN: none), navigator landed 18, LAND_CONFIRM_S 19,
 # LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
@@ -332,7 +333,7 @@ class FlightKernel:
             return 0
         if self._dirty:
             self._parameters()
-        el, (fence_inert, fd_armed, fence_next_t, bat_level), timers = got
+        el, (fence_inert, fd_armed, fence_next_t, bat_level, link_t), timers = got
         elv, ref0, t_end = self._element(el)
         quad, ap, dt = sim.quad, sim.autopilot, sim.dt_s
         k0 = sim.step_index
@@ -343,7 +344,7 @@ class FlightKernel:
         winds = self._wind(ref0, k0, bound, max(limit, bound))
         ck = self.ck
         ck[0] = t_end
-        ck[1] = sim.fault_schedule[0].t_s if sim.fault_schedule else math.inf
+        ck[1] = min(sim.fault_schedule[0].t_s if sim.fault_schedule else math.inf, link_t)  # (either: stop)
         ck[2] = 1.0 if fd_armed else 0.0
         ck[7] = bat_level
         ck[8] = 0.0 if fence_inert else 1.0
