@@ -283,3 +283,32 @@ def test_whole_pid_mpc_flight_through_the_kernel_equals_the_per_step_loop(wind, 
     assert (qa.iters, qa.fallbacks) == (qb.iters, qb.fallbacks) and len(qa.solve_ms) == len(qb.solve_ms)
     ma.pop("mpc"), mb.pop("mpc")  # (its solve times are wall times)
     assert ma == mb
+
+
+def test_linked_flight_stops_before_the_data_link_timeout_and_equals_the_reference():
+    """A ground station's heartbeats at 2 s and 6 s, then silence: the data-link timeout (COM_DL_LOSS_T 5 s,
+    NAV_DLL_ACT 2: return) acts at the first control step more than 5 s after the last one. The kernel flies the
+    linked stretches and stops before that step; the first 30 s (the loss, the return, the landing) equal the
+    reference bit for bit."""
+    runs = []
+    for core in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core=core,
+                                   wind="table4", controller="pid", seed=2,
+                                   params={"COM_DL_LOSS_T": 5.0, "NAV_DLL_ACT": 2}))
+        col = SampleCollector()
+        sim.sinks.append(col)
+        fly_headless(sim, max_sim_s=2.0)
+        for t_end in (6.0, 30.0):
+            sim.autopilot.gcs_heartbeat()
+            sim.step(int(round(t_end / sim.dt_s)) - sim.step_index)
+        runs.append((sim, col.samples))
+    (sa, xa), (sb, xb) = runs
+    fk = sb._period_step.__self__
+    assert fk.stretches >= 3 and fk.steps > 0.2 * sb.step_index  # the mission legs until the loss (not RTL)
+    lost = [e[0] for e in sa.events if e[2] == "data link lost"]
+    assert len(lost) == 1 and 11.0 - 2 * sa.dt_s * sa.ctrl_div < lost[0] <= 11.0 + 2 * sa.dt_s * sa.ctrl_div
+    assert any(e[2] == "mode: RTL" for e in sa.events) and sa.autopilot.landed
+    assert sa.events == sb.events and len(xa) == len(xb) > 2500
+    names = [f.name for f in fields(xa[0])]
+    for x, y in zip(xa, xb, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
