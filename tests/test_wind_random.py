@@ -112,3 +112,41 @@ def test_table3_axes_and_ranges_per_stage():
             assert sel[:, ax].min() >= lo and sel[:, ax].max() <= hi
             if hi > lo:
                 assert sel[:, ax].max() - sel[:, ax].min() > 0.1 * (hi - lo)  # it does vary
+
+
+def _scalar_schedule(seed: int, n_blocks: int, interval_s, frequency_hz, block: int):
+    """The interval draws of eq. 7-9 one interval at a time (the scalar recipe RandomSinusoid._extend's arrays
+    follow): the same generator calls, then per interval the half-wave count, Omega_k and the running start."""
+    rng = np.random.default_rng([seed, 0])
+    starts, omegas, raw, amps = [0.0], [], [], []
+    for _ in range(n_blocks):
+        lengths = rng.uniform(interval_s[0], interval_s[1], block)
+        a = rng.normal(0.0, 1.0, (block, 3)) * np.array((0.25, 0.1, 0.0)) + np.array((0.75, 0.25, 0.0))
+        pick = rng.uniform(0.0, 1.0, block)
+        signs = np.where(rng.uniform(0.0, 1.0, block) < 0.5, -1.0, 1.0)
+        t = starts[-1]
+        for k in range(block):
+            length = float(lengths[k])
+            lo = max(1, math.ceil(2.0 * length * frequency_hz[0] - 1e-9))
+            hi = math.floor(2.0 * length * frequency_hz[1] + 1e-9)
+            if hi < lo:
+                lo = hi = max(1, round(2.0 * length * frequency_hz[1]))
+            half_waves = lo + min(int(pick[k] * (hi - lo + 1)), hi - lo)
+            omegas.append(math.pi * half_waves / length)
+            t += length
+            starts.append(t)
+            row = tuple(float(x) for x in a[k])
+            raw.append(row)
+            amps.append(tuple(float(signs[k]) * x for x in row))
+    return starts, omegas, raw, amps
+
+
+def test_interval_draws_equal_the_scalar_recipe_bit_for_bit():
+    """Also with intervals too short for a whole half-wave in the frequency range (the nearest count)."""
+    cases = ((0, (1.0, 4.0), (0.05, 0.5)), (3, (0.2, 1.0), (0.6, 0.9)), (7, (1.0, 60.0), (0.01, 2.0)))
+    for seed, interval, freq in cases:
+        m = make(seed, interval_s=interval, frequency_hz=freq)
+        m.schedule(m._starts[-1] + 1.0)  # a second block
+        n = len(m._omegas) // m.BLOCK
+        starts, omegas, raw, amps = _scalar_schedule(seed, n, interval, freq, m.BLOCK)
+        assert n >= 2 and m._starts == starts and m._omegas == omegas and m._raw == raw and m._amps == amps

@@ -331,28 +331,29 @@ class RandomSinusoid(Component):
         self._extend()
 
     def _extend(self) -> None:
+        """BLOCK more intervals (eq. 7-9): lengths, amplitudes, signs and whole numbers of half-waves, drawn in
+        blocks from the flight's generator. Array arithmetic, element for element the scalar recipe:
+        n_k = ceil(2 L_k f_lo), ..., floor(2 L_k f_hi) (the nearest when none fits), picked uniformly;
+        Omega_k = pi n_k / L_k; the starts the running sum of the lengths (tests/test_wind_random.py holds it
+        to the scalar loop bit for bit)."""
         n = self.BLOCK
         rng = self._rng
         lengths = rng.uniform(self.interval[0], self.interval[1], n)
         amps = rng.normal(0.0, 1.0, (n, 3)) * np.array(self.amp_sigma) + np.array(self.amp_mean)
         pick = rng.uniform(0.0, 1.0, n)
         signs = np.where(rng.uniform(0.0, 1.0, n) < 0.5, -1.0, 1.0)
-        t = self._starts[-1]
-        for k in range(n):
-            length = float(lengths[k])
-            lo = max(1, math.ceil(2.0 * length * self.freq[0] - 1e-9))
-            hi = math.floor(2.0 * length * self.freq[1] + 1e-9)
-            if hi < lo:  # no whole number of half-waves fits the frequency range: take the nearest
-                lo = hi = max(1, round(2.0 * length * self.freq[1]))
-            half_waves = lo + min(int(pick[k] * (hi - lo + 1)), hi - lo)
-            self._omegas.append(math.pi * half_waves / length)
-            t += length
-            self._starts.append(t)
-            row = tuple(float(x) for x in amps[k])
-            self._raw.append(row)
-            sk = float(signs[k])
-            self._signs.append(sk)
-            self._amps.append((sk * row[0], sk * row[1], sk * row[2]))
+        lo = np.maximum(1.0, np.ceil(2.0 * lengths * self.freq[0] - 1e-9))
+        hi = np.floor(2.0 * lengths * self.freq[1] + 1e-9)
+        none = hi < lo  # no whole number of half-waves fits the frequency range: take the nearest
+        near = np.maximum(1.0, np.round(2.0 * lengths * self.freq[1]))
+        lo, hi = np.where(none, near, lo), np.where(none, near, hi)
+        half_waves = lo + np.minimum(np.trunc(pick * (hi - lo + 1.0)), hi - lo)
+        self._omegas.extend((math.pi * half_waves / lengths).tolist())
+        starts = np.add.accumulate(np.concatenate(([self._starts[-1]], lengths)))  # sequential, as t += L
+        self._starts.extend(starts[1:].tolist())
+        self._raw.extend(map(tuple, amps.tolist()))
+        self._signs.extend(signs.tolist())
+        self._amps.extend(map(tuple, (amps * signs[:, None]).tolist()))
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""
