@@ -257,8 +257,10 @@ class SampleCollector:
                                     for p in self._parts])
 
     def record_lists(self) -> list[FlightSample]:
-        """The samples that came as objects (blocks, from the compiled core, carry no estimate: ideal sensing)."""
-        return [s for p in self._parts if isinstance(p, list) for s in p]
+        """The samples that carry an estimate: those that came as objects and those of the compiled core's blocks
+        with realistic sensing (its blocks with ideal sensing carry none)."""
+        return [s for p in self._parts if isinstance(p, list) or p.sensing
+                for s in (p if isinstance(p, list) else p.records())]
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))

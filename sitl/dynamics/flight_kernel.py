@@ -39,21 +39,26 @@ from autopilot.control import mpc_compiled as mc
 from autopilot.control.compiled import PS_N
 from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
-from autopilot.estimation.ekf import PassThroughEstimator
+from autopilot.estimation import ekf_compiled as EC
+from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
 from autopilot.types import ControlOutput, SensorReading
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics.kernels import quad_step
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.sample_block import SampleBlock
+from sitl.sensors import compiled as SC
 from sitl.sensors.ideal import SensorModel
+from sitl.sensors.suite import SensorSuite
 
 MAX_STRETCH = 20000  # physics steps per call at most (buffers)
 WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
-NS = 66  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
+NS = 104  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
-# delta 59-62, d_hat 63-65
+# delta 59-62, d_hat 63-65; realistic sensing (sample_fields.fill_sensing): the estimate pos 66-68, vel 69-71,
+# quat 72-75, euler 76-78; IMU t 79, gyro 80-82, accel 83-85; GPS t 86, lat lon alt 87-89, vel 90-92, eph 93,
+# epv 94, satellites 95, fix 96; baro t 97, pressure 98, temperature 99; mag t 100, field 101-103
 RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
 CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll limit 4, fd pitch on 5,
 # pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
@@ -62,7 +67,8 @@ CK_N = 26  # checks: element end 0, fault time 1, fd armed 2, fd roll on 3, roll
 # LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
 # COM_DISARM_LAND 24, idle rotor speed 25
 (EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
- EXIT_TOUCHDOWN, EXIT_MPC) = range(9)
+ EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
+SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
 KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
 BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
 # cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
@@ -109,13 +115,46 @@ def _read(s, a, clock, rd):
 
 
 @njit(cache=True)
+def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
+    """The state one control step's sensing and estimation can change (the history row it may write next)."""
+    o = 0
+    for v in (ss, last, es, x, rd, hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]):
+        for i in range(len(v)):
+            snap[o + i] = v[i]
+        o += len(v)
+    for i in range(4):
+        snap_nk[i] = nk[i]
+    snap_p[:, :] = P
+
+
+@njit(cache=True)
+def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
+    o = 0
+    for v in (ss, last, es, x, rd):
+        for i in range(len(v)):
+            v[i] = snap[o + i]
+        o += len(v)
+    row = hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]
+    for i in range(6):
+        row[i] = snap[o + i]
+    for i in range(4):
+        nk[i] = snap_nk[i]
+    P[:, :] = snap_p
+
+
+@njit(cache=True)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
-                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg):
-    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason)."""
+                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
+                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p):
+    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason).
+    sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
+    give the reading; a step they hand back (EXIT_SENSING, EXIT_NOISE) or one the checks after the reading
+    stop at is taken back (_restore) for the reference to take."""
     two = pp[C.P_TWO]
     f = np.empty(4)
     k = k0
     ns = 0
+    sensed = -1
     reason = EXIT_WINDOW
     want = ck[13] != 0.0
     while k < k_end:
@@ -127,7 +166,19 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             if t >= ck[1] - 1e-9:
                 reason = EXIT_FAULT
                 break
-            _read(s, a, clock, rd)
+            if sensing:
+                tc = clock[0]
+                if SC.sense_blocked(sp, ss, nk, gq, tc):
+                    reason = EXIT_NOISE  # a new block of normals (or a ring slot): the reference's step
+                    break
+                _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+                sensed = k
+                got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
+                if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd) != 0:
+                    reason = EXIT_SENSING
+                    break
+            else:
+                _read(s, a, clock, rd)
             grounded = rd[19] != 0.0
             landed = ck[14] != 0.0
             # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
@@ -225,6 +276,17 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 row[55] = ck[23]
                 for i in range(10):
                     row[56 + i] = ctl[14 + i]
+                if sensing:
+                    for i in range(13):
+                        row[66 + i] = rd[i]
+                    row[79] = last[0]
+                    for i in range(6):
+                        row[80 + i] = last[2 + i]
+                    for i in range(9):
+                        row[86 + i] = last[8 + i]
+                    row[95], row[96] = last[19], last[18]
+                    for i in range(7):
+                        row[97 + i] = last[20 + i]
                 ns += 1
         j = k - k0
         wx, wy, wz = winds[j, 0], winds[j, 1], winds[j, 2]
@@ -237,6 +299,8 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
         elif ck[11] != 0.0 and ck[21] != 0.0:
             reason = EXIT_TOUCHDOWN  # Simulation.step's touchdown time: Python records it
             break
+    if sensed == k:  # stopped after this step's sensing, before its control: the reference takes it whole
+        _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
     return k, ns, reason
 
 
@@ -256,6 +320,16 @@ class FlightKernel:
         self._no_mem = (np.zeros(mc.MEM_SIZE), np.zeros(mc.CFG_SIZE))
         self._mpc_stop = -1  # the step at which the last stretch stopped for an MPC solve (EXIT_MPC)
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
+        self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
+        self.ss, self.last, self.es = np.zeros(SC.SS_N), np.zeros(SC.LS_N), np.zeros(EC.ES_N)
+        self.gq, self.nk = np.zeros((SC.RING_N, SC.GQ_N)), np.zeros(4, dtype=np.int64)
+        self.snap, self.snap_nk, self.snap_p = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64), np.zeros((15, 15))
+        self.sp, self.ep = np.zeros(SC.SP_N), np.zeros(EC.EP_N)
+        self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
+        self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (a block not drawn yet: k = BLOCK)
+        self.sgeo = self.geo
+        if self.sensing:
+            self.sgeo = np.array([*sim.sensors.gps.frame.geodetic_params(), 3.0])
         self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
         self._el = None  # (element, its t0, packed, its stage sample, end time)
         self._winds = None  # (first step, series (n, 3)) for the cached element
@@ -274,7 +348,11 @@ class FlightKernel:
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
-                    KIND_PID, *self._no_mem)
+                    KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est))
+
+    def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
+        return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
+                self.es, x, P, hist, self.snap, self.snap_nk, self.snap_p)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params
@@ -288,15 +366,24 @@ class FlightKernel:
         b = sim.battery
         self.bw[7:] = (float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]), float(p["BAT1_V_EMPTY"]),
                        b.capacity_mah, 0.0, 1.6)
+        if self.sensing:
+            self.sp = SC.pack_params(sim.sensors, sim.quad)
+            self.ep = EC.pack_params(sim.estimator)
         self._el = self._winds = None
         self._dirty = False
 
     def covered(self) -> tuple | None:
         """(element, commander inputs, timers) if the state lets a stretch start at this control step."""
         sim = self.sim
-        if type(sim.sensors) is not SensorModel or not sim.sensors.ideal:
+        if self.sensing:
+            suite, est = sim.sensors, sim.estimator
+            if type(suite) is not SensorSuite or type(est) is not EkfEstimator or suite.faults.active \
+                    or suite._t_prev is None or None in suite.last.values() or not EC.coverable(est):
+                return None
+        elif type(sim.sensors) is not SensorModel or not sim.sensors.ideal \
+                or type(sim.estimator) is not PassThroughEstimator:
             return None
-        if type(sim.estimator) is not PassThroughEstimator or sim.autopilot.controller is not self.ctrl:
+        if sim.autopilot.controller is not self.ctrl:
             return None
         return sim.autopilot.stretch_element(sim.dt_s * sim.ctrl_div)
 
@@ -367,12 +454,18 @@ class FlightKernel:
         bm[:7] = ap.battery.state()
         ps[:] = C.pid_state(self.pid)
         mem, mcfg = (self.ctrl.compiled.mem, self.ctrl.compiled.cfg) if self.mpc else self._no_mem
+        if self.sensing:
+            sensing = self._pack_sensing()
+            if sensing is None:
+                return 0
+        else:
+            sensing = self._sensing_arrays(*self._no_noise, *self._no_est)
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
         k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                     mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                     self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo,
-                                    self.kind, mem, mcfg)
+                                    self.kind, mem, mcfg, int(self.sensing), *sensing)
         self.last_reason = reason
         if reason == EXIT_MPC:
             self._mpc_stop = k
@@ -382,6 +475,28 @@ class FlightKernel:
         self.stretches += 1
         self.steps += k - k0
         return k - k0
+
+    def _pack_sensing(self) -> tuple | None:
+        """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
+        suite, est = self.sim.sensors, self.sim.estimator
+        if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
+            return None
+        EC.pack_state(est, self.es)
+        ep = self.ep
+        ep[EC.P_DECL] = est.declination_rad or 0.0
+        ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
+        noise = [m.noise.arr if m.noise.arr is not None else z
+                 for m, z in zip((suite.imu, suite.gps, suite.baro, suite.mag), self._no_noise, strict=True)]
+        return self._sensing_arrays(*noise, est.x, est.P, est._hist)
+
+    def _unpack_sensing(self):
+        """The kernel's arrays back into the suite and the estimator; returns the reading of the last control
+        step (EkfEstimator._output's)."""
+        suite, est = self.sim.sensors, self.sim.estimator
+        imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
+        EC.unpack_state(est, self.es, imu, suite.last["gps"])
+        est._reading = EC.reading_of(est, self.rd)
+        return est._reading
 
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
@@ -394,11 +509,14 @@ class FlightKernel:
         ap.battery.set_state(bm[:7].tolist())
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
             t_c = float(ck[12])
-            r = self.rd.tolist()
-            reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
-                                    (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
-                                    r[19] != 0.0)
-            sim.estimator.update(reading)
+            if self.sensing:
+                reading = self._unpack_sensing()
+            else:
+                r = self.rd.tolist()
+                reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
+                                        (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
+                                        r[19] != 0.0)
+                sim.estimator.update(reading)
             ref = el.sample(t_c)
             c = self.ctl.tolist()
             idle = ck[23] != 0.0
@@ -430,7 +548,8 @@ class FlightKernel:
         sim = self.sim
         ref = sim.ref
         block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
-                            in_mission, self.ctrl.stretch_internals() if self.mpc else None)
+                            in_mission, self.ctrl.stretch_internals() if self.mpc else None,
+                            sim.estimator.flags() if self.sensing else None)
         records = None
         for sink in sim.sinks:
             on_block = getattr(sink, "on_block", None)
@@ -488,6 +607,8 @@ def flight_kernel_for(sim) -> FlightKernel | None:
     w = sim.wind
     if not getattr(w, "position_free", False) or not hasattr(w, "series_mps"):
         return None
-    if type(sim.sensors) is not SensorModel or sim.sensors.realistic:
+    if type(sim.sensors) is SensorSuite:
+        return FlightKernel(sim) if type(sim.estimator) is EkfEstimator else None
+    if type(sim.sensors) is not SensorModel:
         return None
     return FlightKernel(sim)

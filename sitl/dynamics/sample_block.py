@@ -15,13 +15,19 @@ class SampleBlock:
     constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
     arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
 
-    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc")
+    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags")
 
     def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
-                 in_mission: bool, mpc: dict | None = None) -> None:
+                 in_mission: bool, mpc: dict | None = None, est_flags: int | None = None) -> None:
         self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
         self.mode, self.in_mission = mode, in_mission
         self.mpc = mpc  # pid-mpc: the internals that stay between two solves (AdaptivePidMpc.stretch_internals)
+        self.est_flags = est_flags  # realistic sensing: ESTIMATOR_STATUS_FLAGS (all valid over a stretch)
+
+    @property
+    def sensing(self) -> bool:
+        """Whether the rows carry the estimate and the raw samples (sample_fields.fill_sensing's)."""
+        return self.est_flags is not None
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -37,13 +43,20 @@ class SampleBlock:
             internals = [{} if idle else {"a_cmd": a, "a_pid": p, "delta": d, "d_hat": h, **m}
                          for idle, a, p, d, h in _z(c[55], _z(c[49], c[50], c[51]), _z(c[56], c[57], c[58]),
                                                     _z(c[59], c[60], c[61], c[62]), _z(c[63], c[64], c[65]))]
+        sensing = ()
+        if self.est_flags is not None:  # FlightSample's fields after internals, in order
+            sensing = (_z(c[66], c[67], c[68]), _z(c[69], c[70], c[71]), _z(c[72], c[73], c[74], c[75]),
+                       _z(c[76], c[77], c[78]), rep(self.est_flags), c[79], _z(c[80], c[81], c[82]),
+                       _z(c[83], c[84], c[85]), c[86], _z(c[87], c[88], c[89]), _z(c[90], c[91], c[92]), c[93],
+                       c[94], map(int, c[95]), map(int, c[96]), c[97], c[98], c[99], c[100],
+                       _z(c[101], c[102], c[103]))
         return list(map(
             FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
             _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
             _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
             _z(c[28], c[29], c[30]), rep(self.stage), rep(self.leg), rep(self.heading_rad), _z(c[31], c[32], c[33]),
             _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
-            _z(c[45], c[46], c[47], c[48]), rep(True), rep(self.mode), rep(self.in_mission), internals))
+            _z(c[45], c[46], c[47], c[48]), rep(True), rep(self.mode), rep(self.in_mission), internals, *sensing))
 
     def series(self):
         from autopilot.mission.metrics import FlightSeries

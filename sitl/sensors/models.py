@@ -29,16 +29,18 @@ BLOCK = 1024
 class _Normals:
     """Unit normal draws, `n` at a time, from a block refilled as needed (one numpy call per BLOCK samples)."""
 
-    __slots__ = ("rng", "n", "block", "k")
+    __slots__ = ("rng", "n", "arr", "block", "k")
 
     def __init__(self, rng: np.random.Generator, n: int) -> None:
         self.rng, self.n = rng, n
+        self.arr: np.ndarray | None = None  # the block as drawn (the compiled sensors read its rows, k on)
         self.block: list = []
         self.k = BLOCK
 
     def draw(self) -> list[float]:
         if self.k >= BLOCK:
-            self.block = self.rng.standard_normal((BLOCK, self.n)).tolist()
+            self.arr = self.rng.standard_normal((BLOCK, self.n))
+            self.block = self.arr.tolist()
             self.k = 0
         row = self.block[self.k]
         self.k += 1

@@ -1,0 +1,409 @@
+"""The EKF's per-control-step update compiled (numba), for the compiled flight core: `ekf_step` is
+`EkfEstimator.update` (autopilot/estimation/ekf.py) of an aligned estimator using GPS, with the maths of
+autopilot/estimation/ekf_core.py (`propagate_nominal`, `predict_covariance`, `fuse_direct`, `inject`,
+`heading_innovation`) in its arithmetic order: the strapdown step every IMU sample, the covariance prediction
+every FILTER_DT_S (F P F^T by np.dot, the BLAS numpy's `@` calls), the state history, GPS position and velocity
+fused against the delayed state with the all-axes gate rule, baro height and magnetic heading; then
+`EkfEstimator._output`'s reading. `to_enu` is pymap3d.geodetic2enu's closed form (geodetic2ecef, then
+uvw2enu) in pymap3d's order, as LocalFrame.to_enu calls it.
+
+It sees only the sensor samples: a measurement vector m (M_N, the layout below, written by the world's sensor
+kernels) and which slower samples arrived. It returns 1, having changed nothing the caller cannot restore,
+when the reference would take a discrete decision at this step (a GPS fix failing the checks, a GPS timeout,
+a validity flag about to change: events, messages, resets); the caller then hands the step to the reference.
+
+Arrays (float64): ep (EP_N) parameters and constants, packed by `pack_params` with the reference's
+expressions; es (ES_N) the estimator's scalar state (`pack_state` / `unpack_state`); x, P and the history are
+EkfEstimator's own arrays, updated in place; rd (the reading): pos 0-2, vel 3-5, quat 6-9, euler 10-12,
+omega 13-15, accel 16-18, on_ground 19, t 20.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymap3d
+from numba import njit
+
+from autopilot.estimation import ekf as E
+from autopilot.estimation.measurements import GpsSample, ImuSample
+from autopilot.types import SensorReading
+
+# the measurement vector m: IMU t 0, dt 1, gyro 2-4, accel 5-7; GPS t (delivery) 8, lat 9, lon 10, alt 11,
+# vel ENU 12-14, eph 15, epv 16, sacc 17, fix 18, satellites 19; baro t 20, pressure 21, temperature 22;
+# mag t 23, field 24-26
+M_IMU, M_GPS, M_BARO, M_MAG = 0, 8, 20, 23
+M_N = 27
+GOT_GPS, GOT_BARO, GOT_MAG = 1, 2, 4
+# ep
+(P_G, P_QACC, P_QGYR, P_QBG, P_QBA, P_TOUT, P_HIST_K, P_PNOISE, P_VNOISE, P_GATE_P, P_GATE_V, P_BARO_R,
+ P_BARO_GATE, P_HEAD_R, P_HDG_GATE, P_DECL, P_BARO_ORIGIN, P_TWO, P_A2, P_A, P_B, P_BA2, P_ECEF0, P_CLON0,
+ P_SLON0, P_CLAT0, P_SLAT0, P_H_SCALE, P_P_REF, P_H_EXP, P_REQ_NSATS, P_REQ_EPH, P_REQ_H, P_GOOD_SINCE) = (
+    *range(22), 22, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35)  # ecef0 22-24
+EP_N = 36
+# es: t 0, covariance prediction start 1, specific-force sum 2-4, its count 5, history index 6, its time 7,
+# last fusion times pos 8, vel 9, height 10, last IMU 11, last mag 12, ratios vel 13, pos_h 14, pos_v 15,
+# mag 16, innovations pos_h 17-18, vel 19-21, baro 22, heading 23, rejected pos 24, vel 25, baro 26,
+# heading 27, last GPS delivery 28
+S_T, S_TPRED, S_FSUM, S_FN, S_HI, S_HT, S_TPOS, S_TVEL, S_THGT, S_TIMU, S_TMAG, S_RATIO, S_INNOV, S_REJ, \
+    S_TGPS = 0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13, 17, 24, 28
+ES_N = 29
+HIST_N = E.HIST_N
+
+
+def pack_params(est) -> np.ndarray:
+    """ep from the estimator's parameters and its alignment (declination, baro origin)."""
+    p = est._p
+    ell = pymap3d.Ellipsoid.from_name("wgs84")
+    a, b = ell.semimajor_axis, ell.semiminor_axis
+    f = est.frame
+    lat0, lon0 = np.radians(f.lat0), np.radians(f.lon0)  # pymap3d.uvw2enu's, per call
+    ep = np.zeros(EP_N)
+    ep[0:P_ECEF0] = (est.g, *est._q, est._noaid_s,
+                     min(E.HIST_N - 1, int(round(p("EKF2_GPS_DELAY") * 1e-3 / E.HIST_DT_S))),
+                     p("EKF2_GPS_P_NOISE"), p("EKF2_GPS_V_NOISE"), p("EKF2_GPS_P_GATE"), p("EKF2_GPS_V_GATE"),
+                     p("EKF2_BARO_NOISE") ** 2, p("EKF2_BARO_GATE"), p("EKF2_HEAD_NOISE") ** 2, p("EKF2_HDG_GATE"),
+                     est.declination_rad or 0.0, est.baro_origin_m, 2.0, a ** 2, a, b, (b / a) ** 2)
+    ep[P_ECEF0:P_ECEF0 + 3] = pymap3d.geodetic2ecef(f.lat0, f.lon0, f.alt0)
+    ep[P_CLON0:P_SLAT0 + 1] = (np.cos(lon0), np.sin(lon0), np.cos(lat0), np.sin(lat0))
+    ep[P_H_SCALE:P_H_EXP + 1] = (288.15 / 0.0065, 101325.0, 1.0 / 5.25588)  # ekf.pressure_altitude_m
+    ep[P_REQ_NSATS:P_REQ_H + 1] = (est.params["EKF2_REQ_NSATS"], p("EKF2_REQ_EPH"), p("EKF2_REQ_GPS_H"))
+    ep[P_GOOD_SINCE] = est._gps_good_since
+    return ep
+
+
+def coverable(est) -> bool:
+    """Whether `ekf_step` can stand for EkfEstimator.update now: aligned, GPS in use and passing its checks,
+    all four validity flags true (and announced), no event pending."""
+    return (est.aligned and est.gps_in_use and not est._gps_stopped and est.last_gps is not None
+            and est.last_imu is not None and est._gps_good_since is not None and est.baro_origin_m is not None
+            and est._valid_prev == (True, True, True, True) and not est.events)
+
+
+def pack_state(est, es: np.ndarray) -> None:
+    r, i, j = est.ratio, est.innov, est.rejected
+    es[:] = (est.t_s, est._t_pred, *est._f_sum, est._f_n, est._hist_i, est._hist_t, est.t_last_pos_fuse,
+             est.t_last_vel_fuse, est.t_last_hgt_fuse, est.t_last_imu, est.t_last_mag, r["vel"], r["pos_h"],
+             r["pos_v"], r["mag"], *i["pos_h"], *i["vel"], i["baro"], i["hdg"], j["pos"], j["vel"], j["baro"],
+             j["hdg"], est.last_gps.t_s)
+
+
+def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) -> None:
+    """es back into the estimator, with the types the reference leaves (numpy scalars where its arithmetic
+    made them)."""
+    s = es.tolist()
+    f64 = np.float64
+    est.t_s, est._t_pred = s[S_T], s[S_TPRED]
+    est._f_sum = s[2:5]
+    est._f_n, est._hist_i, est._hist_t = int(s[S_FN]), int(s[S_HI]), s[S_HT]
+    est.t_last_pos_fuse, est.t_last_vel_fuse, est.t_last_hgt_fuse = s[8], s[9], s[10]
+    est.t_last_imu, est.t_last_mag = s[11], s[12]
+    est.ratio.update(vel=f64(s[13]), pos_h=f64(s[14]), pos_v=f64(s[15]), mag=f64(s[16]))
+    est.innov.update(pos_h=(f64(s[17]), f64(s[18])), vel=(f64(s[19]), f64(s[20]), f64(s[21])), baro=f64(s[22]),
+                     hdg=s[23])
+    j = est.rejected
+    j["pos"], j["vel"], j["baro"], j["hdg"] = int(s[24]), int(s[25]), int(s[26]), int(s[27])
+    est.last_imu = last_imu
+    est.last_gps = last_gps
+
+
+def reading_of(est, rd: np.ndarray) -> SensorReading:
+    """EkfEstimator._output's reading from the kernel's rd (every flag valid: the kernel stops before a change)."""
+    r = rd.tolist()
+    g = est.last_gps
+    return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
+                         (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
+                         g.fix_type, g.satellites, g.eph_m, g.epv_m, True, True, True, True, True, "")
+
+
+# ---------------------------------------------------------------------------------------------- the step
+@njit(cache=True)
+def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
+    """EkfEstimator.update at t on the samples in m (the IMU's always, GPS / baro / mag where `got` says),
+    then its reading into rd; 0, or 1 if the reference must take this step (see the module docstring)."""
+    if got & GOT_GPS:  # EkfEstimator._gps_checks must pass (else: a reason, maybe a reset)
+        if m[M_GPS + 10] < 3 or m[M_GPS + 11] < ep[P_REQ_NSATS] or m[M_GPS + 7] > ep[P_REQ_EPH] \
+                or m[M_GPS] - ep[P_GOOD_SINCE] < ep[P_REQ_H]:
+            return 1
+    elif t - es[S_TGPS] > E.GPS_TIMEOUT_S:  # "GPS data stopped"
+        return 1
+    es[S_T] = t
+    es[S_TIMU] = m[M_IMU]
+    _predict(ep, es, x, P, hist, m)
+    if got & GOT_MAG:
+        es[S_TMAG] = m[M_MAG]
+    if got & GOT_GPS:
+        _gps(ep, es, x, P, hist, m)
+    if got & GOT_BARO:
+        _baro(ep, es, x, P, m)
+    if got & GOT_MAG:
+        innov = heading_innovation(x, m[M_MAG + 1], m[M_MAG + 2], m[M_MAG + 3], ep[P_DECL])
+        es[S_INNOV + 6] = innov
+        ratio = fuse_direct(x, P, 8, innov, ep[P_HEAD_R], ep[P_HDG_GATE])
+        es[S_RATIO + 3] = ratio
+        if ratio > 1.0:
+            es[S_REJ + 3] += 1.0
+    tout = ep[P_TOUT]
+    if not (t - es[S_TIMU] < E.SENSOR_TIMEOUT_S and t - es[S_TPOS] < tout and t - es[S_TVEL] < tout
+            and t - es[S_THGT] < tout and t - es[S_TGPS] < E.GPS_TIMEOUT_S):
+        return 1  # a validity flag would change (an event) or the fix would no longer be fresh
+    _output(x, m, t, on_ground, rd)
+    return 0
+
+
+@njit(cache=True)
+def _predict(ep, es, x, P, hist, m):
+    """EkfEstimator._predict."""
+    fx, fy, fz = propagate_nominal(x, m[2], m[3], m[4], m[5], m[6], m[7], m[1], ep[P_G])
+    es[S_FSUM] += fx
+    es[S_FSUM + 1] += fy
+    es[S_FSUM + 2] += fz
+    es[S_FN] += 1.0
+    t = m[M_IMU]
+    if t - es[S_TPRED] >= E.FILTER_DT_S - 1e-9:
+        n = es[S_FN]
+        predict_covariance(x, P, es[S_FSUM] / n, es[S_FSUM + 1] / n, es[S_FSUM + 2] / n, t - es[S_TPRED],
+                           ep[P_QACC], ep[P_QGYR], ep[P_QBG], ep[P_QBA])
+        es[S_TPRED] = t
+        es[S_FSUM], es[S_FSUM + 1], es[S_FSUM + 2], es[S_FN] = 0.0, 0.0, 0.0, 0.0
+    if t - es[S_HT] >= E.HIST_DT_S - 1e-9:
+        i = (int(es[S_HI]) + 1) % HIST_N
+        es[S_HI] = i
+        for j in range(6):
+            hist[i, j] = x[j]
+        es[S_HT] = t
+
+
+@njit(cache=True)
+def _gps(ep, es, x, P, hist, m):
+    """EkfEstimator._gps of a fix that passed its checks, GPS in use: position and velocity against the
+    delayed state, each group fused only when every axis passes its gate."""
+    g = M_GPS
+    es[S_TGPS] = m[g]
+    e, n = to_enu(ep, m[g + 1], m[g + 2], m[g + 3])
+    old = hist[(int(es[S_HI]) - int(ep[P_HIST_K])) % HIST_N]
+    mp = m[g + 7]
+    mp = ep[P_PNOISE] if ep[P_PNOISE] > mp else mp
+    rp = math.pow(mp, ep[P_TWO])
+    mv = m[g + 9]
+    mv = ep[P_VNOISE] if ep[P_VNOISE] > mv else mv
+    rv = math.pow(mv, ep[P_TWO])
+    gate_p, gate_v = ep[P_GATE_P], ep[P_GATE_V]
+    ie, inn = e - old[0], n - old[1]
+    ive, ivn, ivu = m[g + 4] - old[3], m[g + 5] - old[4], m[g + 6] - old[5]
+    es[S_INNOV], es[S_INNOV + 1] = ie, inn
+    es[S_INNOV + 2], es[S_INNOV + 3], es[S_INNOV + 4] = ive, ivn, ivu
+    sp0 = ie * ie / (gate_p * gate_p * (P[0, 0] + rp))
+    sp1 = inn * inn / (gate_p * gate_p * (P[1, 1] + rp))
+    sv0 = ive * ive / (gate_v * gate_v * (P[3, 3] + rv))
+    sv1 = ivn * ivn / (gate_v * gate_v * (P[4, 4] + rv))
+    sv2 = ivu * ivu / (gate_v * gate_v * (P[5, 5] + rv))
+    msp = sp1 if sp1 > sp0 else sp0  # max(), first of equals
+    msv = sv1 if sv1 > sv0 else sv0
+    msv = sv2 if sv2 > msv else msv
+    es[S_RATIO + 1], es[S_RATIO] = msp, msv
+    if msv <= 1.0:
+        fuse_direct(x, P, 3, ive, rv, 1e9)
+        fuse_direct(x, P, 4, ivn, rv, 1e9)
+        fuse_direct(x, P, 5, ivu, rv, 1e9)
+        es[S_TVEL] = m[g]
+    else:
+        es[S_REJ + 1] += 1.0
+    if msp <= 1.0:
+        fuse_direct(x, P, 0, ie, rp, 1e9)
+        fuse_direct(x, P, 1, inn, rp, 1e9)
+        es[S_TPOS] = m[g]
+    else:
+        es[S_REJ] += 1.0
+
+
+@njit(cache=True)
+def _baro(ep, es, x, P, m):
+    """EkfEstimator._baro: height above the baro origin (ekf.pressure_altitude_m)."""
+    h = ep[P_H_SCALE] * (1.0 - math.pow(m[M_BARO + 1] / ep[P_P_REF], ep[P_H_EXP])) - ep[P_BARO_ORIGIN]
+    innov = h - x[2]
+    es[S_INNOV + 5] = innov
+    ratio = fuse_direct(x, P, 2, innov, ep[P_BARO_R], ep[P_BARO_GATE])
+    es[S_RATIO + 2] = ratio
+    if ratio <= 1.0:
+        es[S_THGT] = m[M_BARO]
+    else:
+        es[S_REJ + 2] += 1.0
+
+
+@njit(cache=True)
+def _output(x, m, t, on_ground, rd):
+    """EkfEstimator._output's numbers: the state, its Euler angles, the bias-corrected last IMU sample."""
+    for i in range(10):
+        rd[i] = x[i]
+    w, qx, qy, qz = x[6], x[7], x[8], x[9]
+    rd[10] = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (w * qy - qz * qx)
+    rd[11] = math.asin(1.0 if s > 1.0 else (-1.0 if s < -1.0 else s))
+    rd[12] = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    for i in range(3):
+        rd[13 + i] = m[2 + i] - x[10 + i]
+        rd[16 + i] = m[5 + i] - x[13 + i]
+    rd[19] = 1.0 if on_ground else 0.0
+    rd[20] = t
+
+
+# ---------------------------------------------------------------------------------------------- ekf_core's maths
+@njit(cache=True)
+def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
+    """ekf_core.propagate_nominal."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    vx0, vy0, vz0 = x[3], x[4], x[5]
+    wx, wy, wz = gx - x[10], gy - x[11], gz - x[12]
+    fx, fy, fz = ax - x[13], ay - x[14], az - x[15]
+    awx = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
+    awy = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
+    awz = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
+    vx1 = vx0 + awx * dt
+    vy1 = vy0 + awy * dt
+    vz1 = vz0 + (awz - g) * dt
+    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
+    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ang > 1e-12:
+        s = math.sin(ang) / ang
+        dw, dx_, dy_, dz_ = math.cos(ang), hx * s, hy * s, hz * s
+    else:
+        dw, dx_, dy_, dz_ = 1.0, hx, hy, hz
+    nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
+    nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
+    ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
+    nz = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw
+    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    x[0] = x[0] + 0.5 * (vx0 + vx1) * dt
+    x[1] = x[1] + 0.5 * (vy0 + vy1) * dt
+    x[2] = x[2] + 0.5 * (vz0 + vz1) * dt
+    x[3], x[4], x[5] = vx1, vy1, vz1
+    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+    return awx, awy, awz
+
+
+@njit(cache=True)
+def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba):
+    """ekf_core.predict_covariance: P <- F P F^T + Q (np.dot: the BLAS numpy's matmul calls)."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    F = np.eye(15)
+    for i in range(3):
+        F[i, 3 + i] = 0.0 + T  # F[0:3, 3:6] += np.eye(3) * T
+    F[3, 7] = fz * T
+    F[3, 8] = -fy * T
+    F[4, 6] = -fz * T
+    F[4, 8] = fx * T
+    F[5, 6] = fy * T
+    F[5, 7] = -fx * T
+    for i in range(3):
+        for j in range(3):
+            F[3 + i, 12 + j] = -R[i, j] * T
+            F[6 + i, 9 + j] = -R[i, j] * T
+    P[:, :] = np.dot(np.dot(F, P), F.T)
+    qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
+    qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
+    for i in range(3):
+        P[3 + i, 3 + i] += qa
+        P[6 + i, 6 + i] += qg
+        P[9 + i, 9 + i] += qbg
+        P[12 + i, 12 + i] += qba
+
+
+@njit(cache=True)
+def inject(x, dx):
+    """ekf_core.inject: x <- x [+] dx."""
+    for i in range(6):
+        x[i] += dx[i]
+    for i in range(6):
+        x[10 + i] += dx[9 + i]
+    hx, hy, hz = 0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8]
+    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ang > 1e-12:
+        s = math.sin(ang) / ang
+        dw, ex, ey, ez = math.cos(ang), hx * s, hy * s, hz * s
+    else:
+        dw, ex, ey, ez = 1.0, hx, hy, hz
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    nw = dw * qw - ex * qx - ey * qy - ez * qz
+    nx = dw * qx + ex * qw + ey * qz - ez * qy
+    ny = dw * qy - ex * qz + ey * qw + ez * qx
+    nz = dw * qz + ex * qy - ey * qx + ez * qw
+    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+
+
+@njit(cache=True)
+def fuse_direct(x, P, i, innov, r_var, gate):
+    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio."""
+    s = P[i, i] + r_var
+    ratio = innov * innov / (gate * gate * s)
+    if ratio > 1.0:
+        return ratio
+    n = P.shape[0]
+    k = np.empty(n)
+    row = np.empty(n)
+    for a in range(n):
+        k[a] = P[a, i] / s
+        row[a] = P[i, a]
+    for a in range(n):
+        for b in range(n):
+            P[a, b] -= k[a] * row[b]
+    for a in range(n):  # 0.5 (P + P^T): both halves get the same sum
+        for b in range(a, n):
+            v = 0.5 * (P[a, b] + P[b, a])
+            P[a, b] = v
+            P[b, a] = v
+    for a in range(n):
+        k[a] = k[a] * innov
+    inject(x, k)
+    return ratio
+
+
+@njit(cache=True)
+def heading_innovation(x, mx, my, mz, declination_rad):
+    """ekf_core.heading_innovation."""
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    ex = (1 - 2 * (qy * qy + qz * qz)) * mx + 2 * (qx * qy - qw * qz) * my + 2 * (qx * qz + qw * qy) * mz
+    ny = 2 * (qx * qy + qw * qz) * mx + (1 - 2 * (qx * qx + qz * qz)) * my + 2 * (qy * qz - qw * qx) * mz
+    seen = math.atan2(ny, ex)
+    expected = 0.5 * math.pi - declination_rad
+    return remainder(expected - seen, 2.0 * math.pi)
+
+
+@njit(cache=True)
+def remainder(x, y):
+    """math.remainder (IEEE 754) for finite x and y != 0, as CPython's m_remainder computes it (exact)."""
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)  # (exact, as the C library's fmod)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def to_enu(ep, lat_deg, lon_deg, alt):
+    """LocalFrame.to_enu's east and north: pymap3d.geodetic2ecef of the point, minus the origin's, rotated by
+    pymap3d.uvw2enu (numpy's radians, cos, sin and hypot are the C library's, as numba's)."""
+    lat = lat_deg * (math.pi / 180.0)
+    lon = lon_deg * (math.pi / 180.0)
+    a, b = ep[P_A], ep[P_B]
+    N = ep[P_A2] / math.hypot(a * math.cos(lat), b * math.sin(lat))
+    x1 = (N + alt) * math.cos(lat) * math.cos(lon)
+    y1 = (N + alt) * math.cos(lat) * math.sin(lon)
+    z1 = (N * ep[P_BA2] + alt) * math.sin(lat)
+    u, v, w = x1 - ep[P_ECEF0], y1 - ep[P_ECEF0 + 1], z1 - ep[P_ECEF0 + 2]
+    clon, slon, clat, slat = ep[P_CLON0], ep[P_SLON0], ep[P_CLAT0], ep[P_SLAT0]
+    t = clon * u + slon * v
+    east = -slon * u + clon * v
+    north = -slat * t + clat * w
+    return east, north
