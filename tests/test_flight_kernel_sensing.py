@@ -1,0 +1,303 @@
+"""Realistic sensing in the compiled flight core (sitl/sensors/compiled.py, autopilot/estimation/ekf_compiled.py,
+sitl/dynamics/flight_kernel.py) against the readable reference (SensorSuite + EkfEstimator per control step):
+the tolerance is zero, bit for bit. The compiled sensor step draws the models' noise rows and gives their samples
+and state; the compiled EKF step gives EkfEstimator.update's state, covariance, history, ratios, innovations and
+reading on random samples (gated and rejected fixes included); its pieces (pymap3d's geodetic2enu, math.remainder,
+F P F^T through numba's BLAS) equal theirs; whole Table IV flights (pid, pid-mpc with MPC_QP_SOLVER 1) on the
+numba core equal the python core's sample for sample, every field (the estimate and the raw samples included),
+with the same events, and the kernel flies most of their steps; flights with a GPS fault and with GPS checks
+failing mid-flight (the kernel hands those steps to the reference) equal it too.
+
+The covariance prediction's F P F^T goes through np.dot in numba (scipy's BLAS) and through numpy's matmul in
+the reference; `test_covariance_prediction_equals_numpy_matmul` checks that the two agree bit for bit here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot.estimation import ekf_compiled as EC
+from autopilot.estimation import ekf_core as core
+from autopilot.estimation.measurements import BaroSample, GpsSample, ImuSample, MagSample, RawSensors
+from autopilot.mission.qgc import load_mission
+from autopilot.params import ParamStore
+from sitl.dynamics.flight_kernel import FlightKernel
+from sitl.dynamics.quadrotor import QuadParams, euler_to_quat
+from sitl.dynamics.quadrotor_compiled import make_quadrotor
+from sitl.faults import parse_inject
+from sitl.sensors import SensorSuite
+from sitl.sensors import compiled as SC
+from sitl.sim import (
+    DEFAULT_HOME,
+    SampleCollector,
+    SimConfig,
+    Simulation,
+    fly_headless,
+    run_metrics,
+    wait_estimator_ready,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+PLAN = ROOT / "missions" / "paper_table1.plan"
+
+pytestmark = pytest.mark.xdist_group("numba")  # (tests/test_flight_kernel.py: one worker compiles the kernels)
+
+
+# ---------------------------------------------------------------------------------------------- the sensors
+def _random_state(q, rng, t: float) -> None:
+    s, a = q.s, q.a
+    s[0:3] = rng.standard_normal(3) * (30.0, 30.0, 10.0) + (0.0, 0.0, 10.0)
+    s[3:6] = rng.standard_normal(3) * 3.0
+    s[6:10] = euler_to_quat(*(rng.standard_normal(3) * (0.3, 0.3, 3.0)))
+    s[10:13] = rng.standard_normal(3) * 0.5
+    s[13:17] = rng.uniform(300.0, 900.0, 4)
+    a[3:6] = rng.standard_normal(3) + (0.0, 0.0, 9.8)
+    a[10] = float(rng.random() < 0.1)
+    q.stepped(t)
+
+
+@pytest.mark.parametrize("params", [{}, {"SIM_ACC_VIB": 2.0, "SIM_GPS_RATE_HZ": 10.0, "SIM_GPS_DELAY_S": 0.0,
+                                          "SIM_BARO_RATE_HZ": 200.0, "SIM_GPS_USED": 3}])
+def test_compiled_sensor_step_equals_the_models(params):
+    """The same seed through SensorSuite.read and through sense_step (the reference taking the steps at which
+    sense_blocked asks for a new block of normals, as the kernel does): the same samples, the same model state,
+    over more than one block of every sensor's normals."""
+    p = ParamStore(params)
+    ref, fast = (SensorSuite(p, np.random.default_rng(11), DEFAULT_HOME) for _ in range(2))
+    q = make_quadrotor("numba", QuadParams.from_params(p), "euler")
+    rng = np.random.default_rng(5)
+    sp = SC.pack_params(fast, q)
+    geo = np.array([*fast.gps.frame.geodetic_params(), 3.0])
+    ss, last, gq, nk = np.zeros(SC.SS_N), np.zeros(SC.LS_N), np.zeros((SC.RING_N, SC.GQ_N)), np.zeros(4, np.int64)
+    compiled = blocked = gps = 0
+    for k in range(6000):
+        t = k * 0.002
+        _random_state(q, rng, t)
+        ra = ref.read(q)
+        if None in fast.last.values() or not SC.pack_state(fast, ss, last, gq, nk) \
+                or SC.sense_blocked(sp, ss, nk, gq, q.t_s):
+            blocked += None not in fast.last.values()
+            rb = fast.read(q)
+            assert (rb.imu, rb.gps, rb.baro, rb.mag) == (ra.imu, ra.gps, ra.baro, ra.mag)
+        else:
+            noise = [m.noise.arr for m in (fast.imu, fast.gps, fast.baro, fast.mag)]
+            got = SC.sense_step(sp, ss, nk, gq, last, *noise, geo, q.s, q.a, q.t_s)
+            SC.unpack_state(fast, ss, last, gq, nk)
+            compiled += 1
+            assert bool(got & SC.GOT_GPS) == (ra.gps is not None) and bool(got & SC.GOT_BARO) == (ra.baro is not None)
+            assert bool(got & SC.GOT_MAG) == (ra.mag is not None)
+            gps += ra.gps is not None
+        assert fast.last == ref.last
+        for a, b in ((fast.imu, ref.imu), (fast.gps, ref.gps), (fast.baro, ref.baro), (fast.mag, ref.mag)):
+            assert a.noise.k == b.noise.k and vars(a).keys() == vars(b).keys()
+            assert all(v == vars(b)[n] for n, v in vars(a).items() if n not in ("noise", "params", "frame", "v"))
+        assert fast._t_prev == ref._t_prev
+    assert compiled > 5000 and blocked >= 5 and gps > 40  # both paths ran, GPS fixes delivered through the ring
+
+
+# ---------------------------------------------------------------------------------------------- the estimator
+def test_geodetic_to_enu_equals_pymap3d():
+    est = Simulation(SimConfig(sensors="realistic")).estimator
+    ep = EC.pack_params(est)
+    rng = np.random.default_rng(2)
+    h = est.frame
+    for _ in range(5000):
+        lat, lon = h.lat0 + rng.normal(0.0, 0.01), h.lon0 + rng.normal(0.0, 0.01)
+        alt = h.alt0 + rng.normal(0.0, 50.0)
+        e, n = EC.to_enu(ep, lat, lon, alt)
+        assert (e, n) == h.to_enu(lat, lon, alt)[:2]
+
+
+def test_remainder_equals_math_remainder():
+    rng = np.random.default_rng(3)
+    for x in [*rng.uniform(-30.0, 30.0, 20000).tolist(), *(k * math.pi for k in range(-9, 10)), 0.0, -0.0]:
+        r = EC.remainder(x, 2.0 * math.pi)
+        assert r == math.remainder(x, 2.0 * math.pi) and math.copysign(1.0, r) == math.copysign(1.0, math.remainder(
+            x, 2.0 * math.pi))
+
+
+def test_covariance_prediction_equals_numpy_matmul():
+    """ekf_core.predict_covariance (numpy's F @ P @ F.T) and the compiled one (np.dot in numba) on random states
+    and covariances: the same bits."""
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        x, _ = core.new_state()
+        x[6:10] = euler_to_quat(*rng.standard_normal(3))
+        a = rng.standard_normal((15, 15))
+        pa = a @ a.T
+        pb = pa.copy()
+        f = rng.standard_normal(3) * 5.0
+        T = float(rng.uniform(0.009, 0.02))
+        q = rng.uniform(1e-4, 0.5, 4).tolist()
+        core.predict_covariance(x, pa, f, T, *q)
+        EC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q)
+        assert np.array_equal(pa, pb)
+
+
+def _ready_estimator():
+    sim = Simulation(SimConfig(sensors="realistic", seed=4))
+    wait_estimator_ready(sim)
+    return sim.estimator, sim.sensors
+
+
+def _raw(rng, est, t: float, frame) -> RawSensors:
+    raw = RawSensors(t_s=t, on_ground=bool(rng.random() < 0.2))
+    raw.imu = ImuSample(t, 0.002, tuple(rng.standard_normal(3) * 0.3),
+                        tuple(rng.standard_normal(3) * 0.5 + (0.0, 0.0, 9.81)))
+    if rng.random() < 0.08:
+        e, n, u = (est.x[0:3] + rng.standard_normal(3) * rng.choice([0.3, 20.0])).tolist()  # some gated out
+        lat, lon, alt = frame.to_geodetic((e, n, u))
+        v = tuple((est.x[3:6] + rng.standard_normal(3) * rng.choice([0.1, 5.0])).tolist())
+        raw.gps = GpsSample(t, lat, lon, alt, v, 0.42, 0.68, 0.05, 3, 14)
+    if rng.random() < 0.1:
+        raw.baro = BaroSample(t, 101325.0 * (1.0 - 2.25577e-5 * (est.baro_origin_m + est.x[2] + rng.normal(
+            0.0, rng.choice([0.5, 30.0])))) ** 5.25588, 15.0)
+    if rng.random() < 0.25:
+        yaw = float(rng.normal(0.0, 0.5))
+        raw.mag = MagSample(t, (0.25 * math.cos(yaw), -0.25 * math.sin(yaw), -0.1))
+    return raw
+
+
+def _m(raw: RawSensors, last: np.ndarray) -> int:
+    i = raw.imu
+    last[0:8] = (i.t_s, i.dt_s, *i.gyro_radps, *i.accel_mps2)
+    got = 0
+    if raw.gps is not None:
+        g = raw.gps
+        last[8:20] = (g.t_s, g.lat_deg, g.lon_deg, g.alt_m, *g.vel_enu_mps, g.eph_m, g.epv_m, g.sacc_mps,
+                      g.fix_type, g.satellites)
+        got |= EC.GOT_GPS
+    if raw.baro is not None:
+        last[20:23] = (raw.baro.t_s, raw.baro.pressure_pa, raw.baro.temperature_c)
+        got |= EC.GOT_BARO
+    if raw.mag is not None:
+        last[23:27] = (raw.mag.t_s, *raw.mag.field_gauss)
+        got |= EC.GOT_MAG
+    return got
+
+
+def test_compiled_ekf_step_equals_the_estimator_on_random_samples():
+    """One aligned estimator using GPS, copied: random IMU, GPS (near the estimate or far off: gated out), baro
+    and mag samples through EkfEstimator.update and through ekf_step; where ekf_step hands the step back (1) the
+    reference must announce or change something, and the copy takes that step through EkfEstimator.update (as
+    in the flight kernel, which takes back what ekf_step changed)."""
+    ref, suite = _ready_estimator()
+    fast, _ = _ready_estimator()
+    assert np.array_equal(fast.P, ref.P)
+    ep, es, rd = EC.pack_params(fast), np.zeros(EC.ES_N), np.zeros(21)
+    last = np.zeros(EC.M_N)
+    rng = np.random.default_rng(6)
+    t0 = ref.t_s
+    stepped = handed = 0
+    for k in range(1, 4000):
+        t = t0 + k * 0.002
+        raw = _raw(rng, ref, t, suite.gps.frame)
+        events = len(ref.events)
+        EC.pack_state(fast, es)
+        got = _m(raw, last)
+        x, P, hist = fast.x.copy(), fast.P.copy(), fast._hist.copy()
+        rc = EC.ekf_step(ep, es, fast.x, fast.P, fast._hist, last, got, t, raw.on_ground, rd)
+        r = ref.update(raw)
+        if rc:
+            handed += 1
+            assert len(ref.events) > events or not all(ref.validity())
+            fast.x[:], fast.P[:], fast._hist[:] = x, P, hist
+            assert fast.update(raw) == r
+            fast.events.clear()
+            continue
+        EC.unpack_state(fast, es, raw.imu, raw.gps or fast.last_gps)
+        stepped += 1
+        assert EC.reading_of(fast, rd) == r
+        assert np.array_equal(fast.x, ref.x) and np.array_equal(fast.P, ref.P) and np.array_equal(fast._hist, ref._hist)
+        assert (fast.ratio, fast.innov, fast.rejected) == (ref.ratio, ref.innov, ref.rejected)
+        assert [getattr(fast, n) for n in ("t_s", "_t_pred", "_f_sum", "_f_n", "_hist_i", "_hist_t",
+                                           "t_last_pos_fuse", "t_last_vel_fuse", "t_last_hgt_fuse", "t_last_imu",
+                                           "t_last_mag", "last_imu", "last_gps")] == \
+               [getattr(ref, n) for n in ("t_s", "_t_pred", "_f_sum", "_f_n", "_hist_i", "_hist_t",
+                                          "t_last_pos_fuse", "t_last_vel_fuse", "t_last_hgt_fuse", "t_last_imu",
+                                          "t_last_mag", "last_imu", "last_gps")]
+    assert stepped > 3000
+    assert ref.rejected["pos"] > 0 and ref.rejected["baro"] > 0 and ref.t_last_pos_fuse > t0  # both outcomes ran
+
+
+# ---------------------------------------------------------------------------------------------- whole flights
+MPC1 = {"MPC_QP_SOLVER": 1}
+
+
+def _flight(core_name: str, controller: str, seed: int, max_s: float | None = None, faults=(), params=None,
+            at=None):
+    cfg = SimConfig(mission=load_mission(PLAN), core=core_name, wind="table4", controller=controller, seed=seed,
+                    sensors="realistic", params={**(MPC1 if controller == "pid-mpc" else {}), **(params or {})},
+                    faults=list(faults))
+    sim = Simulation(cfg)
+    col = SampleCollector()
+    sim.sinks.append(col)
+
+    def on_chunk():  # (t, name, value): a parameter set in flight, between two 0.1 s chunks
+        if sim.t_s >= at[0] and sim.params[at[1]] != at[2]:
+            sim.params.set(at[1], at[2])
+
+    fly_headless(sim, max_sim_s=max_s, on_chunk=None if at is None else on_chunk)
+    return sim, col
+
+
+def _without_wall_time(internals: dict) -> dict:
+    return {k: v for k, v in internals.items() if k != "solve_ms"}
+
+
+def _assert_same_flight(a, b):
+    (sa, ca), (sb, cb) = a, b
+    assert len(ca.samples) == len(cb.samples) > 1000
+    names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+        assert _without_wall_time(x.internals) == _without_wall_time(y.internals)
+    assert all(s.est_pos_m is not None and s.gps_lla is not None for s in cb.samples[-100:])
+    assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
+    ea, eb = sa.estimator, sb.estimator
+    assert np.array_equal(ea.x, eb.x) and np.array_equal(ea.P, eb.P) and np.array_equal(ea._hist, eb._hist)
+    assert (ea.ratio, ea.innov, ea.rejected, ea.status()) == (eb.ratio, eb.innov, eb.rejected, eb.status())
+    assert sa.sensors.last == sb.sensors.last and list(sa.sensors.gps.pending) == list(sb.sensors.gps.pending)
+    assert sa.battery.state() == sb.battery.state()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("controller", "seed"), [("pid-mpc", 1), ("pid", 2)])
+def test_whole_table4_flight_on_realistic_sensing_equals_the_reference(controller, seed):
+    """The paper plan in Table IV wind, realistic sensing, landed: the numba core (compiled stretches with the
+    sensors and the EKF inside) against the python core, bit for bit; the metrics (estimation error included)."""
+    a, b = _flight("python", controller, seed), _flight("numba", controller, seed)
+    _assert_same_flight(a, b)
+    sa, sb = a[0], b[0]
+    assert sa.autopilot.landed and sb.autopilot.landed
+    fk = sb._period_step.__self__
+    assert isinstance(fk, FlightKernel) and fk.sensing
+    # the control steps with an MPC solve are the reference's (one in div), and so is the alignment on the pad
+    solve_share = 1.0 / sb.autopilot.controller.div if controller == "pid-mpc" else 0.0
+    assert fk.steps > (0.95 - solve_share) * sb.step_index
+    ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in (a, b))
+    ma.pop("mpc"), mb.pop("mpc")
+    assert ma == mb and ma["sensors"] == "realistic"
+
+
+def test_short_pid_flight_on_realistic_sensing_equals_the_reference():
+    a, b = _flight("python", "pid", 3, max_s=12.0), _flight("numba", "pid", 3, max_s=12.0)
+    _assert_same_flight(a, b)
+    fk = b[0]._period_step.__self__
+    assert fk.stretches > 0 and fk.steps > 0.75 * b[0].step_index
+
+
+def test_gps_fault_and_failing_gps_checks_equal_the_reference():
+    """A GPS outage at 14 s (faults active: the reference flies from the fault on) and, in a second flight,
+    SIM_GPS_USED set below EKF2_REQ_NSATS at 10 s (the fixes fail the checks: the kernel hands those steps back,
+    then the estimator's GPS health is the reference's to track): both equal the reference for 25 s."""
+    for kw in ({"faults": [parse_inject("14:gps:off")]}, {"at": (10.0, "SIM_GPS_USED", 5)}):
+        a, b = _flight("python", "pid", 1, max_s=25.0, **kw), _flight("numba", "pid", 1, max_s=25.0, **kw)
+        _assert_same_flight(a, b)
+        fk = b[0]._period_step.__self__
+        assert fk.steps > 0.3 * b[0].step_index
