@@ -17,13 +17,14 @@ $(STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory warm
 	touch $(STAMP)
 
-# numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): three short
-# headless flights at set-up (the flight kernel with pid and with the compiled MPC, the per-period kernel with
-# realistic sensing) so that neither the first `sitl fly --core numba` nor the suite pays the ~20 CPU-s
+# numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): four
+# headless flights at set-up (the flight kernel with pid and with the compiled MPC, on ideal and on realistic
+# sensing: its sensor and EKF kernels, and the per-period kernel for the steps it hands back) so that neither
+# the first `sitl fly --core numba` nor the suite pays the compile
 warm:
 	@echo "compiling the numba kernels (cached in the source tree)"
 	@for args in "--controller pid --sensors ideal" "--controller pid-mpc --sensors ideal --param MPC_QP_SOLVER=1" \
-	    "--controller pid"; do \
+	    "--controller pid" "--controller pid-mpc --param MPC_QP_SOLVER=1"; do \
 	  $(BIN)/sitl fly missions/paper_table1.plan --core numba $$args --quiet >/dev/null || exit 1; done
 
 # Debian's chromium for tests/test_report_browser.py, installed with the rest of the set-up (as root, with

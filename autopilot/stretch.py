@@ -8,7 +8,9 @@ the flight software would leave its state as it is, or change it only in the way
   confirmed; landed with the reference not above the vehicle it idles the rotors as the reference does, and
   stops before the auto-disarm (COM_DISARM_LAND) would act;
 - commander: no auto-disarm (flying), no live data-link or offboard timer, no fence breach being handled and a
-  fence that cannot act (else the kernel stops at each 0.1 s fence check), position valid (ideal sensing);
+  fence that cannot act (else the kernel stops at each 0.1 s fence check), position valid (ideal sensing, or
+  realistic sensing with every estimator flag valid: the kernel stops before a flag would change, so the
+  position-loss failsafe cannot start in a stretch);
   the battery level and the failure detector's thresholds are checked by the kernel, which stops before the
   step at which either would act;
 - navigator: the active element is a Segment, a Hold or a Touchdown and its end not reached (the kernel stops

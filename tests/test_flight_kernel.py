@@ -165,14 +165,14 @@ def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():
 MPC1 = {"MPC_QP_SOLVER": 1}  # pid-mpc's compiled upper level (autopilot/control/mpc_compiled.py)
 
 
-@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc"}, {"sensors": "realistic"},
+@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc"}, {"controller": "pid-mpc", "sensors": "realistic"},
                                  {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}},
                                  {"controller": "pid-mpc", "params": {**MPC1, "SIM_GPS_NOISE": 0.3}},
-                                 {"controller": "pid-mpc", "params": MPC1, "sensors": "realistic"},
                                  {"controller": "pid-mpc", "params": MPC1, "realtime": True}])
 def test_uncovered_configurations_keep_the_per_step_loops(cfg):
-    """pid-mpc: with MPC_QP_SOLVER 0 (Python + OSQP), noisy or realistic sensing, or the wall-time budget of
-    `sitl run` (realtime) the per-step loops fly every step."""
+    """pid-mpc: with MPC_QP_SOLVER 0 (Python + OSQP), ideal sensing with noise, or the wall-time budget of
+    `sitl run` (realtime) the per-step loops fly every step. (Realistic sensing is covered:
+    tests/test_flight_kernel_sensing.py.)"""
     opts = {"controller": "pid", "wind": "table4", **cfg}
     realtime = opts.pop("realtime", False)
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))

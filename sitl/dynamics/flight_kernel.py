@@ -19,10 +19,24 @@ MPC_RATE_HZ period) and before a controller reset (idle on the ground), and Adap
 The sample rows carry a_PID, delta and d_hat; the rest of its log internals (the last solve's status, the
 gains) stay as they are between two solves.
 
-What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: realistic
-sensors or ideal ones with noise, pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time
-budget (`sitl run`), wind that reads the position (Dryden), a live MAVLink link, other modes.
-tests/test_flight_kernel.py holds whole flights equal to the reference.
+Realistic sensing (`--sensors realistic`, the default of `sitl fly`): at a control step the reading is the
+onboard EKF's instead of the true state: the world's sensors sample the state (sitl/sensors/compiled.py:
+SensorSuite.read with its models' noise rows, read from their numpy blocks), the estimator updates on those
+samples only (autopilot/estimation/ekf_compiled.py: EkfEstimator.update, ekf_core's maths) and hands the
+reading over; the sample rows carry the estimate and the latest raw samples (fill_sensing's fields). The
+kernel covers it while nothing discrete happens: no fault active, the estimator aligned, using GPS with its
+checks passed and every validity flag true. A step at which the reference would decide (a block of normals
+used up, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
+flag) or at which a check after the reading stops is taken back (the sensing state saved before it) and the
+reference takes it whole. After a stretch the suite, its models and the estimator hold what the reference
+would have left (x, P and the history are the estimator's own arrays, updated in place).
+
+What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
+sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
+(the alignment on the pad, a GPS outage, failing GPS checks), each MPC solve step (its sensing included),
+pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time budget (`sitl run`), wind that reads
+the position (Dryden), a live MAVLink link, other modes. tests/test_flight_kernel.py and
+tests/test_flight_kernel_sensing.py hold whole flights equal to the reference bit for bit.
 """
 
 from __future__ import annotations
@@ -597,8 +611,9 @@ class FlightKernel:
 
 
 def flight_kernel_for(sim) -> FlightKernel | None:
-    """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID, ideal
-    sensing, position-free wind with a series), else None; the state is checked again at every stretch."""
+    """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID or pid-mpc's
+    compiled upper level, ideal sensing or the realistic suite with the EKF, position-free wind with a series),
+    else None; the state is checked again at every stretch."""
     ctrl = sim.autopilot.controller
     if not hasattr(sim.quad, "run_period"):
         return None
