@@ -100,6 +100,9 @@ class Simulation:
         self.events: list[tuple[float, str, str]] = []
         self.samples_taken = 0
         self._period_step = None  # the compiled core's loop, one control period per call (same flight)
+        # (step, reading): the compiled flight kernel stopped after that control step's sensing and estimation
+        # (sitl/dynamics/flight_kernel.py); the step goes on from its control with this reading
+        self.presensed: tuple | None = None
         if cfg.core == "numba":
             from sitl.dynamics.period import period_stepper
 
@@ -147,7 +150,11 @@ class Simulation:
         if k % self.ctrl_div == 0:
             if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
                 self._due_faults(t)
-            reading = self.estimator.update(self.sensors.read(quad))
+            pre, self.presensed = self.presensed, None
+            if pre is not None and pre[0] == k:
+                reading = pre[1]
+            else:
+                reading = self.estimator.update(self.sensors.read(quad))
             if self.estimator.events:
                 self._estimator_events()
             out, self.ref = ap.update(t, reading, self.dt_s * self.ctrl_div)

@@ -191,6 +191,9 @@ def test_compiled_ekf_step_equals_the_estimator_on_random_samples():
     assert np.array_equal(fast.P, ref.P)
     ep, es, rd = EC.pack_params(fast), np.zeros(EC.ES_N), np.zeros(21)
     last = np.zeros(EC.M_N)
+    g = ref.last_gps
+    last[8:20] = (g.t_s, g.lat_deg, g.lon_deg, g.alt_m, *g.vel_enu_mps, g.eph_m, g.epv_m, g.sacc_mps, g.fix_type,
+                  g.satellites)
     rng = np.random.default_rng(6)
     t0 = ref.t_s
     stepped = handed = 0
@@ -212,7 +215,7 @@ def test_compiled_ekf_step_equals_the_estimator_on_random_samples():
             continue
         EC.unpack_state(fast, es, raw.imu, raw.gps or fast.last_gps)
         stepped += 1
-        assert EC.reading_of(fast, rd) == r
+        assert EC.reading_of(rd, last) == r
         assert np.array_equal(fast.x, ref.x) and np.array_equal(fast.P, ref.P) and np.array_equal(fast._hist, ref._hist)
         assert (fast.ratio, fast.innov, fast.rejected) == (ref.ratio, ref.innov, ref.rejected)
         assert [getattr(fast, n) for n in ("t_s", "_t_pred", "_f_sum", "_f_n", "_hist_i", "_hist_t",

@@ -108,13 +108,14 @@ def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) 
     est.last_gps = last_gps
 
 
-def reading_of(est, rd: np.ndarray) -> SensorReading:
-    """EkfEstimator._output's reading from the kernel's rd (every flag valid: the kernel stops before a change)."""
+def reading_of(rd: np.ndarray, m: np.ndarray) -> SensorReading:
+    """EkfEstimator._output's reading from the kernel's rd and the measurements m it was made from (the last
+    GPS fix's quality; every flag valid: the kernel stops before a change)."""
     r = rd.tolist()
-    g = est.last_gps
+    g = m[M_GPS:M_GPS + 12].tolist()
     return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
                          (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
-                         g.fix_type, g.satellites, g.eph_m, g.epv_m, True, True, True, True, True, "")
+                         int(g[10]), int(g[11]), g[7], g[8], True, True, True, True, True, "")
 
 
 # ---------------------------------------------------------------------------------------------- the step

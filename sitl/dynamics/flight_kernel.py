@@ -160,10 +160,13 @@ def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p):
-    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason).
+    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
+    whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
-    give the reading; a step they hand back (EXIT_SENSING, EXIT_NOISE) or one the checks after the reading
-    stop at is taken back (_restore) for the reference to take."""
+    give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_restore) for the
+    reference to take whole; at a step that stops after the reading (an MPC solve due, a check that may act)
+    the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
+    where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
     f = np.empty(4)
     k = k0
@@ -313,9 +316,12 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
         elif ck[11] != 0.0 and ck[21] != 0.0:
             reason = EXIT_TOUCHDOWN  # Simulation.step's touchdown time: Python records it
             break
-    if sensed == k:  # stopped after this step's sensing, before its control: the reference takes it whole
-        _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
-    return k, ns, reason
+    if sensed == k:  # stopped after this step's sensing, before its control
+        if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
+            _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+            sensed = -1
+        # else the reference takes it from its control on, on this reading (Simulation.presensed)
+    return k, ns, reason, sensed == k
 
 
 class FlightKernel:
@@ -332,7 +338,7 @@ class FlightKernel:
         self.kind = KIND_MPC if self.mpc else KIND_PID
         self.pid = ctrl.pid if self.mpc else ctrl  # the PidCascade whose kernels run (pid_state, pack_pid)
         self._no_mem = (np.zeros(mc.MEM_SIZE), np.zeros(mc.CFG_SIZE))
-        self._mpc_stop = -1  # the step at which the last stretch stopped for an MPC solve (EXIT_MPC)
+        self._stop_k = -1  # the step at which the last stretch stopped for an MPC solve or after its sensing
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
         self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
         self.ss, self.last, self.es = np.zeros(SC.SS_N), np.zeros(SC.LS_N), np.zeros(EC.ES_N)
@@ -342,6 +348,9 @@ class FlightKernel:
         self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
         self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (a block not drawn yet: k = BLOCK)
         self.sgeo = self.geo
+        # (last IMU sample, estimator time, kernel's sensing arguments) as the last stretch left the suite and
+        # the estimator: while neither has stepped since, the arrays still hold their state (no packing)
+        self._synced: tuple | None = None
         if self.sensing:
             self.sgeo = np.array([*sim.sensors.gps.frame.geodetic_params(), 3.0])
         self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
@@ -383,6 +392,7 @@ class FlightKernel:
         if self.sensing:
             self.sp = SC.pack_params(sim.sensors, sim.quad)
             self.ep = EC.pack_params(sim.estimator)
+            self._synced = None
         self._el = self._winds = None
         self._dirty = False
 
@@ -426,7 +436,7 @@ class FlightKernel:
     def run(self, end: int) -> int:
         """One stretch from sim.step_index (a control step) up to `end` at most; returns the steps taken."""
         sim = self.sim
-        if sim.step_index == self._mpc_stop:  # (nothing ran since: the kernel would stop here again)
+        if sim.step_index == self._stop_k:  # (nothing ran since: the kernel would stop here again)
             return 0
         got = self.covered()
         if got is None:
@@ -476,16 +486,16 @@ class FlightKernel:
             sensing = self._sensing_arrays(*self._no_noise, *self._no_est)
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
-        k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
-                                    mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
-                                    self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo,
-                                    self.kind, mem, mcfg, int(self.sensing), *sensing)
+        k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
+                                            mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
+                                            self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp,
+                                            self.geo, self.kind, mem, mcfg, int(self.sensing), *sensing)
         self.last_reason = reason
-        if reason == EXIT_MPC:
-            self._mpc_stop = k
+        if reason == EXIT_MPC or sensed:
+            self._stop_k = k
         if k == k0:
             return 0
-        self._commit(el, k, ns, ps, bw, bm, in_mission, reason)
+        self._commit(el, k, ns, ps, bw, bm, in_mission, reason, sensed)
         self.stretches += 1
         self.steps += k - k0
         return k - k0
@@ -493,6 +503,10 @@ class FlightKernel:
     def _pack_sensing(self) -> tuple | None:
         """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
         suite, est = self.sim.sensors, self.sim.estimator
+        s = self._synced
+        if s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
+                and suite._t_prev == s[1]:
+            return s[2]
         if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
             return None
         EC.pack_state(est, self.es)
@@ -501,18 +515,26 @@ class FlightKernel:
         ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
         noise = [m.noise.arr if m.noise.arr is not None else z
                  for m, z in zip((suite.imu, suite.gps, suite.baro, suite.mag), self._no_noise, strict=True)]
-        return self._sensing_arrays(*noise, est.x, est.P, est._hist)
+        self._args = self._sensing_arrays(*noise, est.x, est.P, est._hist)
+        return self._args
 
-    def _unpack_sensing(self):
+    def _unpack_sensing(self, k: int, sensed: bool):
         """The kernel's arrays back into the suite and the estimator; returns the reading of the last control
-        step (EkfEstimator._output's)."""
-        suite, est = self.sim.sensors, self.sim.estimator
+        step that ran (EkfEstimator._output's). sensed: step k's sensing ran too (the state is as after it):
+        its reading goes to Simulation.presensed for the reference's control of step k."""
+        sim = self.sim
+        suite, est = sim.sensors, sim.estimator
         imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
         EC.unpack_state(est, self.es, imu, suite.last["gps"])
-        est._reading = EC.reading_of(est, self.rd)
-        return est._reading
+        est._reading = EC.reading_of(self.rd, self.last)
+        self._synced = (imu, est.t_s, self._args)
+        if not sensed:
+            return est._reading
+        sim.presensed = (k, est._reading)
+        o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
+        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N])
 
-    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason) -> None:
+    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
         dt = sim.dt_s
         quad.stepped(float(self.clock[0]))
@@ -524,7 +546,7 @@ class FlightKernel:
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
             t_c = float(ck[12])
             if self.sensing:
-                reading = self._unpack_sensing()
+                reading = self._unpack_sensing(k, sensed)
             else:
                 r = self.rd.tolist()
                 reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),

@@ -109,17 +109,20 @@ def unpack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np
     gps.next_t = s[S_GPS_NEXT]
     baro.drift_pa, baro.next_t, baro.last_t, mag.next_t = s[17], s[18], s[19], s[20]
     head, count = int(s[S_HEAD]), int(s[S_COUNT])
-    gps.pending.clear()
-    for i in range(count):
-        gps.pending.append(fix_of(gq[(head + i) % RING_N].tolist()))
+    pend = gps.pending
+    # the same fixes still pending (delivery times increase from fix to fix): the deque stands
+    if count != len(pend) or count and (gq[head, 0] != pend[0].t_s or gq[(head + count - 1) % RING_N, 0]
+                                         != pend[-1].t_s):
+        pend.clear()
+        for i in range(count):
+            pend.append(fix_of(gq[(head + i) % RING_N].tolist()))
     for j, m in enumerate((imu, gps, baro, mag)):
         m.noise.k = int(nk[j])
     L = last.tolist()
     lv = suite.last
     li = ImuSample(L[0], L[1], (L[2], L[3], L[4]), (L[5], L[6], L[7]))
     lv["imu"] = li
-    g = lv["gps"]
-    if L[8:20] != list(fix_row(g)):
+    if L[M_GPS] != lv["gps"].t_s:  # (a sample's time tells it from the one before)
         lv["gps"] = fix_of(L[8:20])
     if L[20] != lv["baro"].t_s:
         lv["baro"] = BaroSample(L[20], L[21], L[22])
