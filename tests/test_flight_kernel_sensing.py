@@ -304,3 +304,17 @@ def test_gps_fault_and_failing_gps_checks_equal_the_reference():
         _assert_same_flight(a, b)
         fk = b[0]._period_step.__self__
         assert fk.steps > 0.3 * b[0].step_index
+
+
+def test_failsafe_thresholds_and_a_motor_fault_on_realistic_sensing_equal_the_reference():
+    """The kernel's exits after the reading (a fence that can act, a battery warning level crossed, the failure
+    detector's attitude threshold, a motor fault due at 12 s: tests/test_flight_kernel.py's flight) on the EKF's
+    estimate, pid-mpc: the first 25 s equal the reference, the events included."""
+    cfg = {"faults": [parse_inject("12:motor2:0.6")],
+           "params": {"GF_ACTION": 1, "GF_MAX_HOR_DIST": 500.0, "BAT_LOW_THR": 0.5, "BAT1_CAPACITY": 300.0,
+                      "FD_FAIL_R": 4.0}}
+    a, b = (_flight(c, "pid-mpc", 3, max_s=25.0, **cfg) for c in ("python", "numba"))
+    _assert_same_flight(a, b)
+    texts = [e[2] for e in a[0].events]
+    assert any("battery low" in t for t in texts) and any("Critical failure" in t for t in texts)
+    assert b[0].quad.thrust_factor == (1.0, 0.6, 1.0, 1.0) and b[0]._period_step.__self__.stretches > 10
