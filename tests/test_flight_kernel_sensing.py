@@ -5,8 +5,10 @@ and state; the compiled EKF step gives EkfEstimator.update's state, covariance, 
 reading on random samples (gated and rejected fixes included); its pieces (pymap3d's geodetic2enu, math.remainder,
 F P F^T through numba's BLAS) equal theirs; whole Table IV flights (pid, pid-mpc with MPC_QP_SOLVER 1) on the
 numba core equal the python core's sample for sample, every field (the estimate and the raw samples included),
-with the same events, and the kernel flies most of their steps; flights with a GPS fault and with GPS checks
-failing mid-flight (the kernel hands those steps to the reference) equal it too.
+with the same events, and the kernel flies most of their steps; `sitl fly --log`'s MAVLink telemetry between
+stretches is the reference's message for message; flights with a GPS fault, with GPS checks failing mid-flight
+(the kernel hands those steps to the reference), and with failsafe thresholds and a motor fault (the kernel
+stops after the reading) equal it too.
 
 The covariance prediction's F P F^T goes through np.dot in numba (scipy's BLAS) and through numpy's matmul in
 the reference; `test_covariance_prediction_equals_numpy_matmul` checks that the two agree bit for bit here.
@@ -318,3 +320,46 @@ def test_failsafe_thresholds_and_a_motor_fault_on_realistic_sensing_equal_the_re
     texts = [e[2] for e in a[0].events]
     assert any("battery low" in t for t in texts) and any("Critical failure" in t for t in texts)
     assert b[0].quad.thrust_factor == (1.0, 0.6, 1.0, 1.0) and b[0]._period_step.__self__.stretches > 10
+
+
+class _Log:
+    """What `sitl fly --log` records of the MAVLink services (HeadlessTelemetry) and the samples."""
+
+    def __init__(self) -> None:
+        self.msgs: list = []
+        self.samples: list = []
+
+    def mavlink(self, t_s, direction, msg) -> None:
+        d = msg.to_dict()
+        self.msgs.append((t_s, direction, sorted(d.items())))
+
+    def plan_geometry(self, geometry) -> None:
+        pass
+
+    def on_sample(self, s) -> None:
+        self.samples.append(s)
+
+    def on_event(self, *event) -> None:
+        pass
+
+
+def test_headless_telemetry_between_stretches_equals_the_reference():
+    """`sitl fly --log`'s MAVLink telemetry reads the estimator and the sensors' last samples after every 0.1 s
+    chunk: on the numba core (stretches in between) every message is the python core's, field for field."""
+    from sitl.headless_mavlink import HeadlessTelemetry
+
+    logs = []
+    for core_name in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(PLAN), core=core_name, wind="table4", controller="pid-mpc",
+                                   seed=0, sensors="realistic", params=MPC1))
+        log = _Log()
+        sim.sinks.append(log)
+        fly_headless(sim, max_sim_s=20.0, on_chunk=HeadlessTelemetry(sim, log).tick)
+        logs.append((sim, log))
+    (sa, la), (sb, lb) = logs
+    assert len(la.msgs) == len(lb.msgs) > 200 and la.msgs == lb.msgs
+    assert any(m[2] and dict(m[2]).get("mavpackettype") == "GPS_RAW_INT" for m in lb.msgs)
+    names = [f.name for f in fields(la.samples[0]) if f.name != "internals"]
+    assert all([getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+               for x, y in zip(la.samples, lb.samples, strict=True))
+    assert sb._period_step.__self__.steps > 0.6 * sb.step_index
