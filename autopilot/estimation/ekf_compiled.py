@@ -36,11 +36,16 @@ from autopilot.types import SensorReading
 M_IMU, M_GPS, M_BARO, M_MAG = 0, 8, 20, 23
 M_N = 27
 GOT_GPS, GOT_BARO, GOT_MAG = 1, 2, 4
-# ep
-(P_G, P_QACC, P_QGYR, P_QBG, P_QBA, P_TOUT, P_HIST_K, P_PNOISE, P_VNOISE, P_GATE_P, P_GATE_V, P_BARO_R,
- P_BARO_GATE, P_HEAD_R, P_HDG_GATE, P_DECL, P_BARO_ORIGIN, P_TWO, P_A2, P_A, P_B, P_BA2, P_ECEF0, P_CLON0,
- P_SLON0, P_CLAT0, P_SLAT0, P_H_SCALE, P_P_REF, P_H_EXP, P_REQ_NSATS, P_REQ_EPH, P_REQ_H, P_GOOD_SINCE) = (
-    *range(22), 22, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35)  # ecef0 22-24
+# ep: g, the process noises (EKF2_ACC_NOISE, _GYR_NOISE, _GYR_B_NOISE, _ACC_B_NOISE), EKF2_NOAID_TOUT in s, the
+# GPS delay in history rows, GPS noises and gates, baro and heading variances (m^2, rad^2) and gates, the
+# declination (rad) and baro origin (m AMSL) of the alignment, 2.0; WGS-84 a^2, a, b, (b/a)^2 (m), the origin's
+# ECEF (m) and cos / sin of its longitude and latitude (pymap3d's); pressure_altitude_m's constants; the GPS
+# checks (EKF2_REQ_NSATS, EKF2_REQ_EPH m, EKF2_REQ_GPS_H s) and the time the fixes have passed them since
+P_G, P_QACC, P_QGYR, P_QBG, P_QBA, P_TOUT, P_HIST_K, P_PNOISE, P_VNOISE, P_GATE_P, P_GATE_V = range(11)
+P_BARO_R, P_BARO_GATE, P_HEAD_R, P_HDG_GATE, P_DECL, P_BARO_ORIGIN, P_TWO = range(11, 18)
+P_A2, P_A, P_B, P_BA2, P_ECEF0 = range(18, 23)  # ECEF origin 22-24
+P_CLON0, P_SLON0, P_CLAT0, P_SLAT0, P_H_SCALE, P_P_REF, P_H_EXP = range(25, 32)
+P_REQ_NSATS, P_REQ_EPH, P_REQ_H, P_GOOD_SINCE = range(32, 36)
 EP_N = 36
 # es: t 0, covariance prediction start 1, specific-force sum 2-4, its count 5, history index 6, its time 7,
 # last fusion times pos 8, vel 9, height 10, last IMU 11, last mag 12, ratios vel 13, pos_h 14, pos_v 15,

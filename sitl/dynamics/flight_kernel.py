@@ -27,15 +27,18 @@ reading over; the sample rows carry the estimate and the latest raw samples (fil
 kernel covers it while nothing discrete happens: no fault active, the estimator aligned, using GPS with its
 checks passed and every validity flag true. A step at which the reference would decide (a block of normals
 used up, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
-flag) or at which a check after the reading stops is taken back (the sensing state saved before it) and the
-reference takes it whole. After a stretch the suite, its models and the estimator hold what the reference
-would have left (x, P and the history are the estimator's own arrays, updated in place).
+flag) is taken back (the sensing state saved before it) and the reference takes it whole; at a step that
+stops after the reading (an MPC solve due, a check that may act) the sensing stands and the reference takes
+the step on from its control with the kernel's reading (`Simulation.presensed`; the step is always the next
+one the loop takes). After a stretch the suite, its models and the estimator hold what the reference would
+have left (x, P and the history are the estimator's own arrays, updated in place); while neither steps in
+Python between two stretches (only the control of an MPC solve step ran) they are not packed again.
 
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
 sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
-(the alignment on the pad, a GPS outage, failing GPS checks), each MPC solve step (its sensing included),
-pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time budget (`sitl run`), wind that reads
-the position (Dryden), a live MAVLink link, other modes. tests/test_flight_kernel.py and
+(the alignment on the pad, a GPS outage, failing GPS checks), the control of each MPC solve step, pid-mpc
+with the Python/OSQP upper level (MPC_QP_SOLVER 0) or a wall-time budget (`sitl run`), wind that reads the
+position (Dryden), a live MAVLink link, other modes. tests/test_flight_kernel.py and
 tests/test_flight_kernel_sensing.py hold whole flights equal to the reference bit for bit.
 """
 
