@@ -243,9 +243,10 @@ def _flight(core_name: str, controller: str, seed: int, max_s: float | None = No
     col = SampleCollector()
     sim.sinks.append(col)
 
-    def on_chunk():  # (t, name, value): a parameter set in flight, between two 0.1 s chunks
-        if sim.t_s >= at[0] and sim.params[at[1]] != at[2]:
-            sim.params.set(at[1], at[2])
+    def on_chunk():  # (t, {name: value}): parameters set in flight, between two 0.1 s chunks
+        for name, value in at[1].items():
+            if sim.t_s >= at[0] and sim.params[name] != value:
+                sim.params.set(name, value)
 
     fly_headless(sim, max_sim_s=max_s, on_chunk=None if at is None else on_chunk)
     return sim, col
@@ -297,15 +298,20 @@ def test_short_pid_flight_on_realistic_sensing_equals_the_reference():
     assert fk.stretches > 0 and fk.steps > 0.75 * b[0].step_index
 
 
-def test_gps_fault_and_failing_gps_checks_equal_the_reference():
-    """A GPS outage at 14 s (faults active: the reference flies from the fault on) and, in a second flight,
-    SIM_GPS_USED set below EKF2_REQ_NSATS at 10 s (the fixes fail the checks: the kernel hands those steps back,
-    then the estimator's GPS health is the reference's to track): both equal the reference for 25 s."""
-    for kw in ({"faults": [parse_inject("14:gps:off")]}, {"at": (10.0, "SIM_GPS_USED", 5)}):
+def test_gps_fault_failing_gps_checks_and_parameters_set_in_flight_equal_the_reference():
+    """A GPS outage at 14 s (faults active: the reference flies from the fault on); SIM_GPS_USED set below
+    EKF2_REQ_NSATS at 10 s (the fixes fail the checks: the kernel hands those steps back, then the estimator's
+    GPS health is the reference's to track); sensor and estimator noises set at 10 s (the kernel repacks them
+    and flies on): each equals the reference for 25 s."""
+    noises = {"SIM_ACC_VIB": 3.0, "SIM_GPS_H_NOISE": 0.6, "SIM_BARO_RATE_HZ": 40.0, "EKF2_BARO_NOISE": 2.0,
+              "EKF2_GPS_P_NOISE": 0.8, "EKF2_ACC_NOISE": 0.5}
+    # (share of the steps in stretches at least: up to 10-14 s for the first two, nearly all for the third)
+    for kw, share in (({"faults": [parse_inject("14:gps:off")]}, 0.3), ({"at": (10.0, {"SIM_GPS_USED": 5})}, 0.3),
+                      ({"at": (10.0, noises)}, 0.9)):
         a, b = _flight("python", "pid", 1, max_s=25.0, **kw), _flight("numba", "pid", 1, max_s=25.0, **kw)
         _assert_same_flight(a, b)
         fk = b[0]._period_step.__self__
-        assert fk.steps > 0.3 * b[0].step_index
+        assert fk.steps > share * b[0].step_index
 
 
 def test_failsafe_thresholds_and_a_motor_fault_on_realistic_sensing_equal_the_reference():
