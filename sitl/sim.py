@@ -151,10 +151,12 @@ class Simulation:
             if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
                 self._due_faults(t)
             pre, self.presensed = self.presensed, None
-            if pre is not None and pre[0] == k:
-                reading = pre[1]
-            else:
+            if pre is None:
                 reading = self.estimator.update(self.sensors.read(quad))
+            elif pre[0] == k:
+                reading = pre[1]
+            else:  # (the kernel hands its sensing only to the step the loop takes next)
+                raise RuntimeError(f"sensing of step {pre[0]} left for step {k}")
             if self.estimator.events:
                 self._estimator_events()
             out, self.ref = ap.update(t, reading, self.dt_s * self.ctrl_div)
