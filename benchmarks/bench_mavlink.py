@@ -197,10 +197,11 @@ async def _fly_and_measure(url: str, measure_s: float) -> float:
         await _destroy(m)
 
 
-def highest_speed(controller: str, ladder: list[float], measure_s: float) -> tuple[float, list, float]:
+def highest_speed(controller: str, ladder: list[float], measure_s: float, core: str, *args: str
+                  ) -> tuple[float, list, float]:
     held, rows, mem = 0.0, [], 0.0
     for speed in ladder:
-        v = start_vehicle(TMP, speed=speed, controller=controller)
+        v = start_vehicle(TMP, *args, speed=speed, controller=controller, core=core)
         try:
             got = asyncio.run(asyncio.wait_for(_fly_and_measure(v.mavsdk_url, measure_s), 60))
             mem = max(mem, peak_memory_mb(v.proc.pid))
@@ -235,18 +236,20 @@ def main() -> int:
     print("|---|---|---|---|---|")
     for name, nom, rate, std, p99 in rate_rows:
         print(f"| {name} | {nom:.2f} | {rate:.2f} | {std:.1f} | {p99:.1f} |")
-    ladder = [10, 20, 30] if args.quick else [10, 15, 20, 25, 30, 40, 50, 60, 80]
+    ladder = [10, 20, 30] if args.quick else [10, 15, 20, 25, 30, 40, 50, 60, 80, 100]
     print("\n## Highest sustained --speed, flying a mission with MAVSDK connected\n")
-    print("| controller | requested | achieved |")
-    print("|---|---|---|")
+    print("| controller | core | sensing | requested | achieved |")
+    print("|---|---|---|---|---|")
     mems = [mem1, mem2]
     held = {}
     for ctrl in ("pid", "pid-mpc"):
-        h, rows, mem = highest_speed(ctrl, ladder, 3.0 if args.quick else 5.0)
-        mems.append(mem)
-        held[ctrl] = h
-        for speed, got in rows:
-            print(f"| {ctrl} | {speed:g}x | {got:.2f}x |")
+        for core in ("numba", "python"):
+            for sensing in ("realistic", "ideal"):
+                h, rows, mem = highest_speed(ctrl, ladder, 3.0 if args.quick else 5.0, core, "--sensors", sensing)
+                mems.append(mem)
+                held[f"{ctrl} {core} {sensing}"] = h
+                for speed, got in rows:
+                    print(f"| {ctrl} | {core} | {sensing} | {speed:g}x | {got:.2f}x |")
     print("\n" + ", ".join(f"{c}: holds {h:g}x" for c, h in held.items()))
     print(f"\n## Vehicle peak memory\n\nVmHWM: idle/latency run {mems[0]:.0f} MB, 500-item mission {mems[1]:.0f} MB, "
           f"flights up to {max(mems[2:]):.0f} MB")

@@ -101,6 +101,9 @@ class Simulation:
         self.events: list[tuple[float, str, str]] = []
         self.samples_taken = 0
         self._period_step = None  # the compiled core's loop, one control period per call (same flight)
+        # (step, reading): the compiled flight kernel stopped after that control step's sensing and estimation
+        # (sitl/dynamics/flight_kernel.py); the step goes on from its control with this reading
+        self.presensed: tuple | None = None
         if cfg.core == "numba":
             from sitl.dynamics.period import period_stepper
 
@@ -148,7 +151,13 @@ class Simulation:
         if k % self.ctrl_div == 0:
             if self.fault_schedule and t >= self.fault_schedule[0].t_s - 1e-9:
                 self._due_faults(t)
-            reading = self.estimator.update(self.sensors.read(quad))
+            pre, self.presensed = self.presensed, None
+            if pre is None:
+                reading = self.estimator.update(self.sensors.read(quad))
+            elif pre[0] == k:
+                reading = pre[1]
+            else:  # (the kernel hands its sensing only to the step the loop takes next)
+                raise RuntimeError(f"sensing of step {pre[0]} left for step {k}")
             if self.estimator.events:
                 self._estimator_events()
             out, self.ref = ap.update(t, reading, self.dt_s * self.ctrl_div)
@@ -258,8 +267,10 @@ class SampleCollector:
                                     for p in self._parts])
 
     def record_lists(self) -> list[FlightSample]:
-        """The samples that came as objects (blocks, from the compiled core, carry no estimate: ideal sensing)."""
-        return [s for p in self._parts if isinstance(p, list) for s in p]
+        """The samples that carry an estimate: those that came as objects and those of the compiled core's blocks
+        with realistic sensing (its blocks with ideal sensing carry none)."""
+        return [s for p in self._parts if isinstance(p, list) or p.sensing
+                for s in (p if isinstance(p, list) else p.records())]
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))

@@ -168,13 +168,14 @@ MPC1 = {"MPC_QP_SOLVER": 1}  # pid-mpc's compiled upper level (autopilot/control
 MPC0 = {"MPC_QP_SOLVER": 0}  # pid-mpc's reference upper level (Python + OSQP)
 
 
-@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc", "params": MPC0}, {"sensors": "realistic"},
+@pytest.mark.parametrize("cfg", [{"controller": "pid-mpc", "params": MPC0},
+                                 {"controller": "pid-mpc", "params": MPC0, "sensors": "realistic"},
                                  {"wind": "dryden-moderate"}, {"params": {"SIM_GPS_NOISE": 0.3}},
-                                 {"controller": "pid-mpc", "params": {**MPC1, "SIM_GPS_NOISE": 0.3}},
-                                 {"controller": "pid-mpc", "params": MPC1, "sensors": "realistic"}])
+                                 {"controller": "pid-mpc", "params": {**MPC1, "SIM_GPS_NOISE": 0.3}}])
 def test_uncovered_configurations_keep_the_per_step_loops(cfg):
-    """pid-mpc with MPC_QP_SOLVER 0 (Python + OSQP), noisy or realistic sensing, or wind that reads the position:
-    the per-step loops fly every step."""
+    """pid-mpc with MPC_QP_SOLVER 0 (Python + OSQP), ideal sensing with noise, or wind that reads the position:
+    the per-step loops fly every step. (Realistic sensing is covered: tests/test_flight_kernel_sensing.py; a
+    real-time pid-mpc too: below.)"""
     opts = {"controller": "pid", "wind": "table4", **cfg}
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))
     step = sim._period_step

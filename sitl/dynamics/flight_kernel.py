@@ -19,11 +19,28 @@ MPC_RATE_HZ period) and before a controller reset (idle on the ground), and Adap
 The sample rows carry a_PID, delta and d_hat; the rest of its log internals (the last solve's status, the
 gains) stay as they are between two solves.
 
-What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: realistic
-sensors or ideal ones with noise, pid-mpc with the Python/OSQP upper level (MPC_QP_SOLVER 0), wind that reads
-the position (Dryden), other modes. A linked vehicle (`sitl run`) is covered: the kernel stops before the
-data-link timeout could act, and a solve's wall-time budget acts on the solve steps, which are the reference's.
-tests/test_flight_kernel.py holds whole flights equal to the reference.
+Realistic sensing (`--sensors realistic`, the default of `sitl fly`): at a control step the reading is the
+onboard EKF's instead of the true state: the world's sensors sample the state (sitl/sensors/compiled.py:
+SensorSuite.read with its models' noise rows, read from their numpy blocks), the estimator updates on those
+samples only (autopilot/estimation/ekf_compiled.py: EkfEstimator.update, ekf_core's maths) and hands the
+reading over; the sample rows carry the estimate and the latest raw samples (fill_sensing's fields). The
+kernel covers it while nothing discrete happens: no fault active, the estimator aligned, using GPS with its
+checks passed and every validity flag true. A step at which the reference would decide (a block of normals
+used up, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
+flag) is taken back (the sensing state saved before it) and the reference takes it whole; at a step that
+stops after the reading (an MPC solve due, a check that may act) the sensing stands and the reference takes
+the step on from its control with the kernel's reading (`Simulation.presensed`; the step is always the next
+one the loop takes). After a stretch the suite, its models and the estimator hold what the reference would
+have left (x, P and the history are the estimator's own arrays, updated in place); while neither steps in
+Python between two stretches (only the control of an MPC solve step ran) they are not packed again.
+
+What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
+sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
+(the alignment on the pad, a GPS outage, failing GPS checks), the control of each MPC solve step, pid-mpc
+with the Python/OSQP upper level (MPC_QP_SOLVER 0), wind that reads the position (Dryden), other modes. A
+linked vehicle (`sitl run`) is covered: the kernel stops before the data-link timeout could act, and a
+solve's wall-time budget acts on the solve steps, which are the reference's. tests/test_flight_kernel.py and
+tests/test_flight_kernel_sensing.py hold whole flights equal to the reference bit for bit.
 """
 
 from __future__ import annotations
@@ -40,21 +57,26 @@ from autopilot.control import mpc_compiled as mc
 from autopilot.control.compiled import PS_N
 from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
-from autopilot.estimation.ekf import PassThroughEstimator
+from autopilot.estimation import ekf_compiled as EC
+from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
 from autopilot.types import ControlOutput, SensorReading
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics.kernels import quad_step
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.sample_block import SampleBlock
+from sitl.sensors import compiled as SC
 from sitl.sensors.ideal import SensorModel
+from sitl.sensors.suite import SensorSuite
 
 MAX_STRETCH = 20000  # physics steps per call at most (buffers)
 WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
-NS = 66  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
+NS = 104  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
-# delta 59-62, d_hat 63-65
+# delta 59-62, d_hat 63-65; realistic sensing (sample_fields.fill_sensing): the estimate pos 66-68, vel 69-71,
+# quat 72-75, euler 76-78; IMU t 79, gyro 80-82, accel 83-85; GPS t 86, lat lon alt 87-89, vel 90-92, eph 93,
+# epv 94, satellites 95, fix 96; baro t 97, pressure 98, temperature 99; mag t 100, field 101-103
 RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
 CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed 2, fd roll on 3, roll limit 4,
 # fd pitch on 5, pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
@@ -63,7 +85,8 @@ CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed
 # LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
 # COM_DISARM_LAND 24, idle rotor speed 25
 (EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
- EXIT_TOUCHDOWN, EXIT_MPC) = range(9)
+ EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
+SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
 KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
 BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
 # cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
@@ -110,13 +133,49 @@ def _read(s, a, clock, rd):
 
 
 @njit(cache=True)
+def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
+    """The state one control step's sensing and estimation can change (the history row it may write next)."""
+    o = 0
+    for v in (ss, last, es, x, rd, hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]):
+        for i in range(len(v)):
+            snap[o + i] = v[i]
+        o += len(v)
+    for i in range(4):
+        snap_nk[i] = nk[i]
+    snap_p[:, :] = P
+
+
+@njit(cache=True)
+def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
+    o = 0
+    for v in (ss, last, es, x, rd):
+        for i in range(len(v)):
+            v[i] = snap[o + i]
+        o += len(v)
+    row = hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]
+    for i in range(6):
+        row[i] = snap[o + i]
+    for i in range(4):
+        nk[i] = snap_nk[i]
+    P[:, :] = snap_p
+
+
+@njit(cache=True)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
-                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg):
-    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason)."""
+                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
+                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p):
+    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
+    whether step k's sensing ran).
+    sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
+    give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_restore) for the
+    reference to take whole; at a step that stops after the reading (an MPC solve due, a check that may act)
+    the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
+    where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
     f = np.empty(4)
     k = k0
     ns = 0
+    sensed = -1
     reason = EXIT_WINDOW
     want = ck[13] != 0.0
     while k < k_end:
@@ -128,7 +187,19 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             if t >= ck[1] - 1e-9:
                 reason = EXIT_FAULT
                 break
-            _read(s, a, clock, rd)
+            if sensing:
+                tc = clock[0]
+                if SC.sense_blocked(sp, ss, nk, gq, tc):
+                    reason = EXIT_NOISE  # a new block of normals (or a ring slot): the reference's step
+                    break
+                _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+                sensed = k
+                got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
+                if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd) != 0:
+                    reason = EXIT_SENSING
+                    break
+            else:
+                _read(s, a, clock, rd)
             grounded = rd[19] != 0.0
             landed = ck[14] != 0.0
             # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
@@ -226,6 +297,17 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 row[55] = ck[23]
                 for i in range(10):
                     row[56 + i] = ctl[14 + i]
+                if sensing:
+                    for i in range(13):
+                        row[66 + i] = rd[i]
+                    row[79] = last[0]
+                    for i in range(6):
+                        row[80 + i] = last[2 + i]
+                    for i in range(9):
+                        row[86 + i] = last[8 + i]
+                    row[95], row[96] = last[19], last[18]
+                    for i in range(7):
+                        row[97 + i] = last[20 + i]
                 ns += 1
         j = k - k0
         wx, wy, wz = winds[j, 0], winds[j, 1], winds[j, 2]
@@ -238,7 +320,12 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
         elif ck[11] != 0.0 and ck[21] != 0.0:
             reason = EXIT_TOUCHDOWN  # Simulation.step's touchdown time: Python records it
             break
-    return k, ns, reason
+    if sensed == k:  # stopped after this step's sensing, before its control
+        if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
+            _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+            sensed = -1
+        # else the reference takes it from its control on, on this reading (Simulation.presensed)
+    return k, ns, reason, sensed == k
 
 
 class FlightKernel:
@@ -255,8 +342,21 @@ class FlightKernel:
         self.kind = KIND_MPC if self.mpc else KIND_PID
         self.pid = ctrl.pid if self.mpc else ctrl  # the PidCascade whose kernels run (pid_state, pack_pid)
         self._no_mem = (np.zeros(mc.MEM_SIZE), np.zeros(mc.CFG_SIZE))
-        self._mpc_stop = -1  # the step at which the last stretch stopped for an MPC solve (EXIT_MPC)
+        self._stop_k = -1  # the step at which the last stretch stopped for an MPC solve or after its sensing
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
+        self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
+        self.ss, self.last, self.es = np.zeros(SC.SS_N), np.zeros(SC.LS_N), np.zeros(EC.ES_N)
+        self.gq, self.nk = np.zeros((SC.RING_N, SC.GQ_N)), np.zeros(4, dtype=np.int64)
+        self.snap, self.snap_nk, self.snap_p = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64), np.zeros((15, 15))
+        self.sp, self.ep = np.zeros(SC.SP_N), np.zeros(EC.EP_N)
+        self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
+        self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (a block not drawn yet: k = BLOCK)
+        self.sgeo = self.geo
+        # (last IMU sample, estimator time, kernel's sensing arguments) as the last stretch left the suite and
+        # the estimator: while neither has stepped since, the arrays still hold their state (no packing)
+        self._synced: tuple | None = None
+        if self.sensing:
+            self.sgeo = np.array([*sim.sensors.gps.frame.geodetic_params(), 3.0])
         self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
         self._el = None  # (element, its t0, packed, its stage sample, end time)
         self._winds = None  # (first step, series (n, 3)) for the cached element
@@ -275,7 +375,11 @@ class FlightKernel:
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
-                    KIND_PID, *self._no_mem)
+                    KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est))
+
+    def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
+        return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
+                self.es, x, P, hist, self.snap, self.snap_nk, self.snap_p)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params
@@ -289,15 +393,25 @@ class FlightKernel:
         b = sim.battery
         self.bw[7:] = (float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]), float(p["BAT1_V_EMPTY"]),
                        b.capacity_mah, 0.0, 1.6)
+        if self.sensing:
+            self.sp = SC.pack_params(sim.sensors, sim.quad)
+            self.ep = EC.pack_params(sim.estimator)
+            self._synced = None
         self._el = self._winds = None
         self._dirty = False
 
     def covered(self) -> tuple | None:
         """(element, commander inputs, timers) if the state lets a stretch start at this control step."""
         sim = self.sim
-        if type(sim.sensors) is not SensorModel or not sim.sensors.ideal:
+        if self.sensing:
+            suite, est = sim.sensors, sim.estimator
+            if type(suite) is not SensorSuite or type(est) is not EkfEstimator or suite.faults.active \
+                    or suite._t_prev is None or None in suite.last.values() or not EC.coverable(est):
+                return None
+        elif type(sim.sensors) is not SensorModel or not sim.sensors.ideal \
+                or type(sim.estimator) is not PassThroughEstimator:
             return None
-        if type(sim.estimator) is not PassThroughEstimator or sim.autopilot.controller is not self.ctrl:
+        if sim.autopilot.controller is not self.ctrl:
             return None
         return sim.autopilot.stretch_element(sim.dt_s * sim.ctrl_div)
 
@@ -326,7 +440,7 @@ class FlightKernel:
     def run(self, end: int) -> int:
         """One stretch from sim.step_index (a control step) up to `end` at most; returns the steps taken."""
         sim = self.sim
-        if sim.step_index == self._mpc_stop:  # (nothing ran since: the kernel would stop here again)
+        if sim.step_index == self._stop_k:  # (nothing ran since: the kernel would stop here again)
             return 0
         got = self.covered()
         if got is None:
@@ -368,23 +482,63 @@ class FlightKernel:
         bm[:7] = ap.battery.state()
         ps[:] = C.pid_state(self.pid)
         mem, mcfg = (self.ctrl.compiled.mem, self.ctrl.compiled.cfg) if self.mpc else self._no_mem
+        if self.sensing:
+            sensing = self._pack_sensing()
+            if sensing is None:
+                return 0
+        else:
+            sensing = self._sensing_arrays(*self._no_noise, *self._no_est)
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
-        k, ns, reason = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
-                                    mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
-                                    self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp, self.geo,
-                                    self.kind, mem, mcfg)
+        k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
+                                            mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
+                                            self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp,
+                                            self.geo, self.kind, mem, mcfg, int(self.sensing), *sensing)
         self.last_reason = reason
-        if reason == EXIT_MPC:
-            self._mpc_stop = k
+        if reason == EXIT_MPC or sensed:
+            self._stop_k = k
         if k == k0:
             return 0
-        self._commit(el, k, ns, ps, bw, bm, in_mission, reason)
+        self._commit(el, k, ns, ps, bw, bm, in_mission, reason, sensed)
         self.stretches += 1
         self.steps += k - k0
         return k - k0
 
-    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason) -> None:
+    def _pack_sensing(self) -> tuple | None:
+        """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
+        suite, est = self.sim.sensors, self.sim.estimator
+        s = self._synced
+        if s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
+                and suite._t_prev == s[1]:
+            return s[2]
+        if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
+            return None
+        EC.pack_state(est, self.es)
+        ep = self.ep
+        ep[EC.P_DECL] = est.declination_rad or 0.0
+        ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
+        noise = [m.noise.arr if m.noise.arr is not None else z
+                 for m, z in zip((suite.imu, suite.gps, suite.baro, suite.mag), self._no_noise, strict=True)]
+        self._args = self._sensing_arrays(*noise, est.x, est.P, est._hist)
+        return self._args
+
+    def _unpack_sensing(self, k: int, sensed: bool):
+        """The kernel's arrays back into the suite and the estimator; returns the reading of the last control
+        step that ran (EkfEstimator._output's). sensed: step k's sensing ran too (the state is as after it):
+        its reading goes to Simulation.presensed for the reference's control of step k."""
+        sim = self.sim
+        suite, est = sim.sensors, sim.estimator
+        imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
+        EC.unpack_state(est, self.es, imu, suite.last["gps"])
+        est._reading = EC.reading_of(self.rd, self.last)
+        self._synced = (imu, est.t_s, self._args)
+        if not sensed:
+            return est._reading
+        sim.presensed = (k, est._reading)
+        o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
+        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N])
+
+    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
         dt = sim.dt_s
         quad.stepped(float(self.clock[0]))
@@ -395,11 +549,14 @@ class FlightKernel:
         ap.battery.set_state(bm[:7].tolist())
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
             t_c = float(ck[12])
-            r = self.rd.tolist()
-            reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
-                                    (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
-                                    r[19] != 0.0)
-            sim.estimator.update(reading)
+            if self.sensing:
+                reading = self._unpack_sensing(k, sensed)
+            else:
+                r = self.rd.tolist()
+                reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
+                                        (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
+                                        r[19] != 0.0)
+                sim.estimator.update(reading)
             ref = el.sample(t_c)
             c = self.ctl.tolist()
             idle = ck[23] != 0.0
@@ -431,7 +588,8 @@ class FlightKernel:
         sim = self.sim
         ref = sim.ref
         block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
-                            in_mission, self.ctrl.stretch_internals() if self.mpc else None)
+                            in_mission, self.ctrl.stretch_internals() if self.mpc else None,
+                            sim.estimator.flags() if self.sensing else None)
         records = None
         for sink in sim.sinks:
             on_block = getattr(sink, "on_block", None)
@@ -479,8 +637,9 @@ class FlightKernel:
 
 
 def flight_kernel_for(sim) -> FlightKernel | None:
-    """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID, ideal
-    sensing, position-free wind with a series), else None; the state is checked again at every stretch."""
+    """A FlightKernel if this simulation's configuration can ever be covered (compiled dynamics, PID or pid-mpc's
+    compiled upper level, ideal sensing or the realistic suite with the EKF, position-free wind with a series),
+    else None; the state is checked again at every stretch."""
     ctrl = sim.autopilot.controller
     if not hasattr(sim.quad, "run_period"):
         return None
@@ -489,6 +648,8 @@ def flight_kernel_for(sim) -> FlightKernel | None:
     w = sim.wind
     if not getattr(w, "position_free", False) or not hasattr(w, "series_mps"):
         return None
-    if type(sim.sensors) is not SensorModel or sim.sensors.realistic:
+    if type(sim.sensors) is SensorSuite:
+        return FlightKernel(sim) if type(sim.estimator) is EkfEstimator else None
+    if type(sim.sensors) is not SensorModel:
         return None
     return FlightKernel(sim)
