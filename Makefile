@@ -5,7 +5,7 @@ BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed-stamp
 DEMO_OUT ?= demo-out
 
-.PHONY: demo test bench lint venv clean browser warm
+.PHONY: demo test bench lint venv clean browser warm pyc
 
 venv: $(STAMP)
 
@@ -16,6 +16,11 @@ $(STAMP): pyproject.toml
 	@$(MAKE) --no-print-directory browser
 	@$(MAKE) --no-print-directory warm
 	touch $(STAMP)
+
+# the project's byte code, written even where PYTHONDONTWRITEBYTECODE is set (as on this project's CI machines):
+# else every `sitl` and `gcs` process the suite starts compiles its ~70 modules from source again (~0.15 s each)
+pyc:
+	@$(BIN)/python -m compileall -q -j 0 autopilot sitl gcs_scripts logformat >/dev/null
 
 # numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): four
 # headless flights at set-up (the flight kernel with pid and with the compiled MPC, on ideal and on realistic
@@ -38,14 +43,14 @@ browser:
 	  { apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null 2>&1; } || \
 	  echo "could not install chromium; tests/test_report_browser.py will say so"; fi
 
-demo: $(STAMP)
+demo: $(STAMP) pyc
 	$(BIN)/python -m sitl.demo --out $(DEMO_OUT)
 
 # one worker more than cores: the end-to-end tests spend part of their time waiting on sim-time pacing and on
 # peers, and the extra worker fills it (measured side by side on 2 cores: -n 3 258 s, -n 2 298 s, 503 tests)
 TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print((os.cpu_count() or 1) + 1)')
 
-test: $(STAMP)
+test: $(STAMP) pyc
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 bench: $(STAMP)

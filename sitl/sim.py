@@ -266,11 +266,12 @@ class SampleCollector:
         return FlightSeries.concat([FlightSeries.from_records(p) if isinstance(p, list) else p.series()
                                     for p in self._parts])
 
-    def record_lists(self) -> list[FlightSample]:
-        """The samples that carry an estimate: those that came as objects and those of the compiled core's blocks
-        with realistic sensing (its blocks with ideal sensing carry none)."""
+    def record_lists(self) -> list:
+        """What the estimation error reads of each sample that carries an estimate: the FlightSample objects, and
+        for the compiled core's blocks with realistic sensing their rows as the same fields (`estimate_records`,
+        no objects built; its blocks with ideal sensing carry none)."""
         return [s for p in self._parts if isinstance(p, list) or p.sensing
-                for s in (p if isinstance(p, list) else p.records())]
+                for s in (p if isinstance(p, list) else p.estimate_records())]
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))
