@@ -369,3 +369,37 @@ def test_headless_telemetry_between_stretches_equals_the_reference():
     assert all([getattr(x, n) for n in names] == [getattr(y, n) for n in names]
                for x, y in zip(la.samples, lb.samples, strict=True))
     assert sb._period_step.__self__.steps > 0.6 * sb.step_index
+
+
+def _log_messages(path) -> dict:
+    from mcap.reader import make_reader
+
+    out: dict = {}
+    with open(path, "rb") as f:
+        for _s, ch, m in make_reader(f).iter_messages():
+            out.setdefault(ch.topic, []).append((m.log_time, m.data))
+    return out
+
+
+def test_mcap_log_through_sample_blocks_equals_the_reference(tmp_path):
+    """The log writer process takes a compiled stretch's samples as one block (ProcessRecorder.on_block) and
+    makes the FlightSample objects itself: with the same start epoch the MCAP file holds the python core's
+    messages, topic for topic, byte for byte (pid: no wall-time solve_ms in /control)."""
+    from sitl.headless_mavlink import HeadlessTelemetry
+    from sitl.recorder import McapRecorder
+
+    logs = []
+    for core_name in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(PLAN), core=core_name, wind="table4", controller="pid",
+                                   seed=4, sensors="realistic"))
+        path = tmp_path / f"{core_name}.mcap"
+        rec = McapRecorder(path, {"core": "same"}, sim.home, start_epoch_ns=1_700_000_000_000_000_000)
+        sim.sinks.append(rec)
+        fly_headless(sim, max_sim_s=20.0, on_chunk=HeadlessTelemetry(sim, rec).tick)
+        rec.close(summary={"done": True})
+        logs.append((sim, _log_messages(path)))
+    (sa, a), (sb, b) = logs
+    assert sb._period_step.__self__.steps > 0.6 * sb.step_index
+    assert set(a) == set(b) and len(a["/truth/state"]) > 1500 and len(a["/estimate/state"]) > 1500
+    for topic in a:
+        assert a[topic] == b[topic], topic

@@ -11,7 +11,8 @@ no MAVLink and keeps only a 10 Hz track point for the scene (sent when a client 
 pays an attribute check per sample (:attr:`ProcessRecorder.wants_data`).
 
 Frames on the pipe: u32 length + pickled list of (kind, payload); kinds: init, s(ample), e(vent), p(ath),
-m(avlink), f(lush), l(ive server), g(eometry), k (track points), i (next sample index), c(lose).
+m(avlink), f(lush), l(ive server), g(eometry), k (track points), i (next sample index), c(lose), b(lock: a
+compiled stretch's samples as one array, made FlightSample objects by the writer).
 """
 
 from __future__ import annotations
@@ -141,6 +142,17 @@ class ProcessRecorder:
             fields = (*fields[:_INTERNALS], dict(fields[_INTERNALS]), *fields[_INTERNALS + 1:])
         self._queue("s", fields)
 
+    def on_block(self, block) -> None:
+        """A compiled stretch's samples (sitl/dynamics/sample_block.py): the block itself goes down the pipe (its
+        rows are one array) and the writer makes the FlightSample objects, on its own core; the log holds the
+        same messages as from on_sample. Live only, the gate keeps the per-sample path."""
+        if self._gated:
+            for s in block.records():
+                self.on_sample(s)
+            return
+        self._n += len(block)
+        self._queue("b", block)
+
     def on_event(self, t_s: float, level: str, text: str) -> None:
         urgent = LEVELS.get(str(level).lower(), 0) >= LEVELS["error"]
         self._queue("e", (float(t_s), str(level), str(text)), now=urgent)
@@ -268,6 +280,9 @@ def writer_main() -> None:
             for kind, payload in pickle.loads(data):
                 if kind == "s":
                     rec.on_sample(FlightSample(*payload))
+                elif kind == "b":
+                    for s in payload.records():
+                        rec.on_sample(s)
                 elif kind == "e":
                     rec.on_event(*payload)
                 elif kind == "m":
