@@ -19,9 +19,9 @@ the flight software would leave its state as it is, or change it only in the way
   timer is kept by the kernel, which stops before it would confirm the landing;
 - mode MISSION with no ROI; the PID controller, or pid-mpc with its compiled upper level when
   `AdaptivePidMpc.stretch_ready` holds (MPC_QP_SOLVER 1, no late correction pending; a real-time vehicle's
-  wall-time budget acts only on the solve steps, which the reference takes): the
-  kernel runs its control steps without a solve (rotor model, observer, the held correction, eq. 13 around it)
-  and stops before every step with a solve due, which the reference then takes.
+  wall-time budget is applied by the kernel as by `_update_compiled`): the kernel runs its control steps (rotor
+  model, observer, eq. 13 around the correction) and its solves (mpc_compiled.mpc_solve, timed), which
+  `AdaptivePidMpc.stretch_solved` then counts as its own.
 
 `stretch_element` says whether this holds now and returns the element; `stretch_end` leaves the state as the
 reference's last control step of the stretch would have.

@@ -203,7 +203,7 @@ def test_realtime_pid_mpc_runs_in_the_kernel_between_solves():
         runs.append((sim, col.samples))
     (sa, xa), (sb, xb) = runs
     fk = sb._period_step.__self__
-    assert sb.autopilot.controller.realtime and fk.stretches > 100 and fk.steps > 0.5 * sb.step_index
+    assert sb.autopilot.controller.realtime and fk.steps > 0.9 * sb.step_index
     assert sb.autopilot.controller.solve_stats()["fallbacks"] == 0
     assert sa.events == sb.events and len(xa) == len(xb) > 1500
     names = [f.name for f in fields(xa[0]) if f.name != "internals"]
@@ -260,15 +260,15 @@ def _without_wall_time(internals: dict) -> dict:
 @pytest.mark.parametrize(("wind", "seed"), [("table4", 1), ("table3", 2)])
 def test_whole_pid_mpc_flight_through_the_kernel_equals_the_per_step_loop(wind, seed):
     """pid-mpc with MPC_QP_SOLVER 1, the paper plan, Table IV seed 1 and Table III seed 2 (random sinusoids),
-    landed: the kernel's stretches between solves give the per-period loop's flight bit for bit, every sample
-    field (the log internals a_PID, delta, d_hat, the solve's status and the gains included), the events, the
-    batteries, the solves and their iterations."""
+    landed: the kernel's stretches, the MPC solves inside them (mpc_compiled.mpc_solve called by the kernel),
+    give the per-period loop's flight bit for bit, every sample field (the log internals a_PID, delta, d_hat,
+    the solve's status, fallback, iterations and the gains included; solve_ms is a wall time), the events, the
+    batteries, the solves, their iterations and fallbacks."""
     (sa, ca, _), (sb, cb, fk) = _mpc_flight(wind, seed, False), _mpc_flight(wind, seed, True)
     ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in ((sa, ca), (sb, cb)))
     qa, qb = sa.autopilot.controller, sb.autopilot.controller
-    div = qb.div  # control steps per MPC period: one of them solves (Python), the others may run in the kernel
-    assert fk.stretches >= 0.9 * qb.solve_stats()["solves"]  # (a few MPC periods end in a guidance element end)
-    assert fk.steps > (1.0 - 2.0 / div) * sb.step_index
+    # the solves ran in the kernel: far fewer stretches than solves, nearly every step inside one
+    assert 0 < fk.stretches < 0.1 * qb.solve_stats()["solves"] and fk.steps > 0.97 * sb.step_index
     assert sa.autopilot.landed and sb.autopilot.landed
     assert len(ca.samples) == len(cb.samples) > 4000
     names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
@@ -313,3 +313,23 @@ def test_linked_flight_stops_before_the_data_link_timeout_and_equals_the_referen
     names = [f.name for f in fields(xa[0])]
     for x, y in zip(xa, xb, strict=True):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+
+
+def test_compiled_wall_clock_is_perf_counters_clock():
+    """The kernel times its MPC steps on the clock time.perf_counter reads (autopilot/control/wall_clock.py)."""
+    import time
+
+    from numba import njit
+
+    from autopilot.control.wall_clock import monotonic_s
+
+    @njit
+    def now():
+        return monotonic_s()
+
+    now()
+    for _ in range(100):
+        a = time.perf_counter()
+        b = now()
+        c = time.perf_counter()
+        assert a <= b <= c

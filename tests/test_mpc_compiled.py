@@ -45,7 +45,8 @@ def fly(wind: str, params: dict, solver: int, max_sim_s: float | None = None):
     """A headless flight recording every QP: (theta, q, l, u, delta0, iters) for the reference, theta for the
     compiled path."""
     sim = Simulation(SimConfig(mission=load_mission(PAPER), wind=wind, controller="pid-mpc", seed=1,
-                               params={**params, "MPC_QP_SOLVER": solver}))
+                               params={**params, "MPC_QP_SOLVER": solver}, core="python"))  # (every step's
+    # QP through CompiledUpperLevel.step, where this records it; the flight kernel's solves: test_flight_kernel)
     ctrl = sim.autopilot.controller
     rec: list = []
     if solver == 0:

@@ -262,11 +262,10 @@ class AdaptivePidMpc:
 
     # -------------------------------------------------------- compiled stretches (sitl/dynamics/flight_kernel.py)
     def stretch_ready(self, dt_s: float) -> bool:
-        """Whether a compiled flight driver may run this controller's control steps without a solve through
-        `mpc_compiled.mpc_observe` and the PID kernels (it stops before every step with a solve due, which
-        this class then takes): the compiled upper level on, its QP set up for dt_s and no late correction
-        pending. The wall-time budget of a real-time vehicle acts only on a step with a solve, which this class
-        takes; a late solution it leaves pending keeps the next step here too."""
+        """Whether a compiled flight driver may run this controller's control steps through
+        `mpc_compiled.mpc_observe`, `mpc_solve` and the PID kernels (then `stretch_solved` counts its solves):
+        the compiled upper level on, its QP set up for dt_s and no late correction pending (a driver applies
+        the wall-time budget of a real-time vehicle as `_update_compiled` does)."""
         c = self.compiled
         return (c is not None and self.qp is not None and not self._dirty and dt_s == self._dt_s
                 and c.mem[self._mc.HAS_PENDING] == 0.0)
@@ -275,6 +274,21 @@ class AdaptivePidMpc:
         """After a compiled stretch (it worked on the compiled arrays): the held correction as they left it."""
         m = self._mc
         self.delta = tuple(self.compiled.mem[m.DELTA:m.DELTA + 4].tolist())
+
+    def stretch_solved(self, solves) -> None:
+        """The solves a compiled stretch took (rows: wall s around the compiled step, status, iterations, over
+        budget), counted as `_update_compiled` counts its own: statistics, fallbacks, the last solve."""
+        mc = self._mc
+        for elapsed_s, status, iters, over in solves.tolist():
+            ok = status > 0
+            fallback = not ok or over != 0.0
+            self.fallbacks += fallback
+            ms = elapsed_s * 1e3
+            it = int(iters)
+            self.solve_ms.append(ms)
+            self.iters.append(it)
+            self._last = {"solve_ms": ms, "status": "over budget" if over else mc.STATUS_TEXT[int(status)],
+                          "fallback": fallback, "iters": it}
 
     def stretch_internals(self) -> dict:
         """The log internals that stay as they are between two solves (status of the last solve, gains)."""

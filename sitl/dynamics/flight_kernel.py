@@ -11,13 +11,15 @@ every stage or mode change; ground contact, i.e. touchdown and the land detector
 failure detector about to act; a fault due; a fence check that could act; the end of the window asked for), and
 the reference then takes that step. Samples go to the sinks as the reference's FlightSample objects.
 
-pid-mpc with its compiled upper level (MPC_QP_SOLVER 1, autopilot/control/mpc_compiled.py) runs in the kernel
-between two solves: per control step the PID's outer loop (eq. 13, a_PID), the rotor model and disturbance
-observer (`mpc_observe`), the held correction delta and the PID's inner loops and mixer on a_PID + delta, as
-`AdaptivePidMpc._update_compiled` does; the kernel stops before every step with a solve due (eq. 14-17, every
-MPC_RATE_HZ period) and before a controller reset (idle on the ground), and AdaptivePidMpc takes that step.
-The sample rows carry a_PID, delta and d_hat; the rest of its log internals (the last solve's status, the
-gains) stay as they are between two solves.
+pid-mpc with its compiled upper level (MPC_QP_SOLVER 1, autopilot/control/mpc_compiled.py) runs in the kernel:
+per control step the PID's outer loop (eq. 13, a_PID), the rotor model and disturbance observer
+(`mpc_observe`), every MPC_RATE_HZ period the solve (eq. 14-17, `mpc_solve`, timed on perf_counter's clock by
+autopilot/control/wall_clock.py, the wall-time budget applied as there), the correction delta and the PID's
+inner loops and mixer on a_PID + delta, as `AdaptivePidMpc._update_compiled` does; the solves are recorded
+and counted by `AdaptivePidMpc.stretch_solved` after the stretch. The kernel stops before a controller reset
+(idle on the ground), and when its record of solves is full, and AdaptivePidMpc takes that step. The sample
+rows carry a_PID, delta, d_hat and the last solve's time, status, fallback and iterations; the gains stay as
+they are over a stretch.
 
 Realistic sensing (`--sensors realistic`, the default of `sitl fly`): at a control step the reading is the
 onboard EKF's instead of the true state: the world's sensors sample the state (sitl/sensors/compiled.py:
@@ -57,6 +59,7 @@ from autopilot.control import mpc_compiled as mc
 from autopilot.control.compiled import PS_N
 from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
+from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
@@ -71,7 +74,7 @@ from sitl.sensors.suite import SensorSuite
 
 MAX_STRETCH = 20000  # physics steps per call at most (buffers)
 WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
-NS = 104  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
+NS = 108  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
 # delta 59-62, d_hat 63-65; realistic sensing (sample_fields.fill_sensing): the estimate pos 66-68, vel 69-71,
@@ -88,6 +91,9 @@ CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed
  EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
 SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
 KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
+SL_N = 7  # pid-mpc's last solve as its log internals carry it: solve_ms 0, status code 1 (mpc_compiled.status_code),
+# fallback 2, iterations 3; the wall-time budget s 4 (0: none), the stage code 5, solves in this stretch 6
+SV_N = 4096  # solves one stretch records at most (rows: wall s, status, iterations, over budget)
 BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
 # cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
 
@@ -161,9 +167,31 @@ def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
 
 
 @njit(cache=True)
+def _solved(mem, sl, sv, status, elapsed_s):
+    """After a solve in the kernel: AdaptivePidMpc._update_compiled's wall-time budget (a late but valid solution
+    held for the next control step), the solve recorded for its statistics, the log internals' last solve."""
+    budget = sl[4]
+    ok = status > 0
+    over = budget > 0.0 and elapsed_s > budget
+    if ok and over:
+        for i in range(4):
+            mem[mc.PENDING + i] = mem[mc.DELTA + i]
+            mem[mc.DELTA + i] = 0.0
+        mem[mc.HAS_PENDING] = 1.0
+    n = int(sl[6])
+    sv[n, 0], sv[n, 1], sv[n, 2], sv[n, 3] = elapsed_s, status, mem[mc.ITERS], 1.0 if over else 0.0
+    sl[6] = n + 1
+    sl[0] = elapsed_s * 1e3
+    sl[1] = mc.OVER_BUDGET if over else status
+    sl[2] = 1.0 if (not ok or over) else 0.0
+    sl[3] = mem[mc.ITERS]
+
+
+@njit(cache=True)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
-                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p):
+                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, qpd, ws, pid_i, sl,
+                sv):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
@@ -239,8 +267,9 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     break
             C.element_sample(el, t, two, ref)
             idle = landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
-            if kind == KIND_MPC and (idle or (not grounded and mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV])):
-                reason = EXIT_MPC  # an MPC solve due (or a reset): AdaptivePidMpc takes this step
+            solve = kind == KIND_MPC and not idle and not grounded and mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV]
+            if kind == KIND_MPC and (idle or (solve and sl[6] >= SV_N)):
+                reason = EXIT_MPC  # a controller reset, or the stretch's solve record full: AdaptivePidMpc's step
                 break
             if fence_due:
                 ck[9] = t + ck[10]
@@ -257,7 +286,16 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 # AdaptivePidMpc._update_compiled on a step without a solve: the PID's outer loop, the rotor
                 # model and observer (mpc_compiled.mpc_observe), the held correction, the PID's inner loops
                 ax, ay, az = C.pid_acceleration(pp, ps, rd, ref, ctrl_dt, grounded)
-                mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt, grounded)
+                if solve:  # _update_compiled's CompiledUpperLevel.step with a solve, timed around it as there
+                    t0 = monotonic_s()
+                    mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt,
+                                   grounded)
+                    pid_i[0], pid_i[1], pid_i[2], pid_i[3] = ps[0], ps[1], ps[2], ps[5]
+                    status = mc.mpc_solve(mem, mcfg, qpd, ws, rd, ref, pid_i, int(sl[5]))
+                    _solved(mem, sl, sv, status, monotonic_s() - t0)
+                else:
+                    mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt,
+                                   grounded)
                 dx, dy, dz, dr = mem[mc.DELTA], mem[mc.DELTA + 1], mem[mc.DELTA + 2], mem[mc.DELTA + 3]
                 yaw_rate = ref[10] + dr if dr != 0.0 else ref[10]
                 C.pid_from_acceleration(pp, ps, rd, ref, ax + dx, ay + dy, az + dz, yaw_rate, ctrl_dt, grounded, f,
@@ -297,6 +335,9 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 row[55] = ck[23]
                 for i in range(10):
                     row[56 + i] = ctl[14 + i]
+                if kind == KIND_MPC:
+                    for i in range(4):
+                        row[104 + i] = sl[i]
                 if sensing:
                     for i in range(13):
                         row[66 + i] = rd[i]
@@ -342,6 +383,11 @@ class FlightKernel:
         self.kind = KIND_MPC if self.mpc else KIND_PID
         self.pid = ctrl.pid if self.mpc else ctrl  # the PidCascade whose kernels run (pid_state, pack_pid)
         self._no_mem = (np.zeros(mc.MEM_SIZE), np.zeros(mc.CFG_SIZE))
+        z1, z2 = np.zeros(1), np.zeros((1, 1))  # the QP's arrays' types, for the pid kernel (never read)
+        self._no_qp = ((z2, z2, z2, z2, z1, z1, z2, z1, z1),
+                       (z1, z1, z1, z1, z1, z1, z2, z2, z1, z1, z1, z1, np.zeros(1, dtype=np.int64),
+                        np.zeros(1, dtype=np.int8), np.zeros(1, dtype=np.int8), z1))
+        self.pid_i, self.sl, self.sv = np.zeros(4), np.zeros(SL_N), np.zeros((SV_N, 4))
         self._stop_k = -1  # the step at which the last stretch stopped for an MPC solve or after its sensing
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
         self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
@@ -375,7 +421,8 @@ class FlightKernel:
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
-                    KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est))
+                    KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
+                    self.pid_i, self.sl, self.sv)
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
@@ -482,6 +529,14 @@ class FlightKernel:
         bm[:7] = ap.battery.state()
         ps[:] = C.pid_state(self.pid)
         mem, mcfg = (self.ctrl.compiled.mem, self.ctrl.compiled.cfg) if self.mpc else self._no_mem
+        qpd, ws = self._no_qp
+        sl = self.sl
+        if self.mpc:  # the last solve as the log internals carry it, the budget, the stage's code
+            cu = self.ctrl.compiled
+            qpd, ws = cu.qpd, cu.ws
+            last = self.ctrl.stretch_internals()
+            sl[:] = (last["solve_ms"], mc.status_code(last["status"]), float(last["fallback"]), last["iters"],
+                     self.ctrl.qp.cfg.budget_s, cu.stage_code(ref0.stage), 0.0)
         if self.sensing:
             sensing = self._pack_sensing()
             if sensing is None:
@@ -493,8 +548,11 @@ class FlightKernel:
         k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                             self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp,
-                                            self.geo, self.kind, mem, mcfg, int(self.sensing), *sensing)
+                                            self.geo, self.kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
+                                            self.pid_i, sl, self.sv)
         self.last_reason = reason
+        if self.mpc and sl[6] > 0:
+            self.ctrl.stretch_solved(self.sv[:int(sl[6])])
         if reason == EXIT_MPC or sensed:
             self._stop_k = k
         if k == k0:

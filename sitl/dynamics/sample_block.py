@@ -7,6 +7,7 @@ import itertools
 
 import numpy as np
 
+from autopilot.control.mpc_compiled import status_text
 from sitl.sample import FlightSample
 
 
@@ -21,7 +22,7 @@ class SampleBlock:
                  in_mission: bool, mpc: dict | None = None, est_flags: int | None = None) -> None:
         self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
         self.mode, self.in_mission = mode, in_mission
-        self.mpc = mpc  # pid-mpc: the internals that stay between two solves (AdaptivePidMpc.stretch_internals)
+        self.mpc = mpc  # pid-mpc: AdaptivePidMpc.stretch_internals (its gains; each row has its last solve)
         self.est_flags = est_flags  # realistic sensing: ESTIMATOR_STATUS_FLAGS (all valid over a stretch)
 
     @property
@@ -38,11 +39,14 @@ class SampleBlock:
         rep = itertools.repeat
         if self.mpc is None:
             internals = [{} if idle else {"a_cmd": a} for idle, a in _z(c[55], _z(c[49], c[50], c[51]))]
-        else:  # AdaptivePidMpc._apply's, key for key
-            m = self.mpc
-            internals = [{} if idle else {"a_cmd": a, "a_pid": p, "delta": d, "d_hat": h, **m}
-                         for idle, a, p, d, h in _z(c[55], _z(c[49], c[50], c[51]), _z(c[56], c[57], c[58]),
-                                                    _z(c[59], c[60], c[61], c[62]), _z(c[63], c[64], c[65]))]
+        else:  # AdaptivePidMpc._apply's, key for key; the last solve's from its columns (solves in the stretch)
+            g = self.mpc["gains"]
+            internals = [{} if idle else {"a_cmd": a, "a_pid": p, "delta": d, "d_hat": h, "solve_ms": ms,
+                                          "status": status_text(code), "fallback": fb != 0.0, "iters": int(it),
+                                          "gains": g}
+                         for idle, a, p, d, h, ms, code, fb, it in _z(
+                             c[55], _z(c[49], c[50], c[51]), _z(c[56], c[57], c[58]), _z(c[59], c[60], c[61], c[62]),
+                             _z(c[63], c[64], c[65]), c[104], c[105], c[106], c[107])]
         sensing = ()
         if self.est_flags is not None:  # FlightSample's fields after internals, in order
             sensing = (_z(c[66], c[67], c[68]), _z(c[69], c[70], c[71]), _z(c[72], c[73], c[74], c[75]),
