@@ -24,7 +24,9 @@ the flight software would leave its state as it is, or change it only in the way
   `AdaptivePidMpc.stretch_solved` then counts as its own.
 
 `stretch_element` says whether this holds now and returns the element; `stretch_end` leaves the state as the
-reference's last control step of the stretch would have.
+reference's last control step of the stretch would have. Disarmed (on the pad, after the auto-disarm) no
+controller runs and the reference is the reading at rest: `stretch_idle` / `stretch_idle_end` (the land
+detector and the commander's checks as above; not in OFFBOARD, not with an ROI).
 """
 
 from __future__ import annotations
@@ -74,5 +76,28 @@ class StretchApi:
             self.nav.touchdown_timer_s = touchdown_since
         self.idle_on_ground = idle_on_ground
         self.last_ref = self.nav.last_ref = ref
+        self.last_out = out
+        self.commander.stretch_done(fence_next_t)
+
+    def stretch_idle(self):
+        """(commander inputs, timers) if a compiled stretch may fly this control step disarmed (on the pad, or
+        after the auto-disarm): no controller runs, the reference is the reading at rest ("ground"), the output
+        nothing; the land detector and the commander's checks as armed (the kernel stops before either acts).
+        None in OFFBOARD (its setpoint timer acts disarmed too) or with an ROI."""
+        if self.armed or self.roi is not None or self.mode == "OFFBOARD":
+            return None
+        checks = self.commander.stretch_inputs()
+        if checks is None:
+            return None
+        nav = self.nav
+        return checks, (self._ground_t, False, None, nav.landed if nav is not None else False)
+
+    def stretch_idle_end(self, t_s: float, reading: SensorReading, ref: RefSample, out: ControlOutput,
+                         fence_next_t: float, ground_t: float | None) -> None:
+        """The state after a compiled stretch flown disarmed whose last control step ran at t_s on `reading`."""
+        self.t_s = t_s
+        self.last_reading = reading
+        self._ground_t = ground_t
+        self.last_ref = ref
         self.last_out = out
         self.commander.stretch_done(fence_next_t)

@@ -403,3 +403,34 @@ def test_mcap_log_through_sample_blocks_equals_the_reference(tmp_path):
     assert set(a) == set(b) and len(a["/truth/state"]) > 1500 and len(a["/estimate/state"]) > 1500
     for topic in a:
         assert a[topic] == b[topic], topic
+
+
+def test_disarmed_on_the_pad_and_after_the_auto_disarm_equals_the_reference():
+    """Disarmed (on the pad before arming, and after the landing's auto-disarm) the kernel flies the control
+    steps too: no controller, the reference is the reading at rest, the land detector and the commander's
+    checks kept; 15 s on the pad, the Table IV flight, 10 s after it, pid-mpc on realistic sensing: every
+    sample field and event equal to the python core's, and most of the disarmed steps in stretches."""
+    runs = []
+    for core_name in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(PLAN), core=core_name, wind="table4", controller="pid-mpc",
+                                   seed=5, sensors="realistic"))
+        col = SampleCollector()
+        sim.sinks.append(col)
+        sim.step(15000)
+        fk = getattr(sim._period_step, "__self__", None)
+        pad = (fk.steps if fk is not None else 0, sim.step_index)
+        fly_headless(sim)
+        before = fk.steps if fk is not None else 0
+        sim.step(10000)
+        assert not sim.autopilot.armed  # the auto-disarm after the landing (COM_DISARM_LAND)
+        after = ((fk.steps if fk is not None else 0) - before, 10000)
+        runs.append((sim, col, pad, after))
+    (sa, ca, _, _), (sb, cb, pad, after) = runs
+    assert pad[0] > 0.8 * pad[1] and after[0] > 0.7 * after[1]  # (Python: the alignment; idle armed until disarm)
+    assert sa.events == sb.events and len(ca.samples) == len(cb.samples) > 7000
+    names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+        assert {k: v for k, v in x.internals.items() if k != "solve_ms"} == \
+            {k: v for k, v in y.internals.items() if k != "solve_ms"}
+    assert sum(not s.armed for s in cb.samples) > 2000

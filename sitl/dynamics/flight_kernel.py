@@ -36,6 +36,10 @@ one the loop takes). After a stretch the suite, its models and the estimator hol
 have left (x, P and the history are the estimator's own arrays, updated in place); while neither steps in
 Python between two stretches (only the control of an MPC solve step ran) they are not packed again.
 
+Disarmed (on the pad before arming, after the auto-disarm; Autopilot.stretch_idle) a control step runs no
+controller: the reference is the reading at rest ("ground"), the output nothing, the rows carry no internals;
+the land detector and the commander's checks as armed.
+
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
 sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
 (the alignment on the pad, a GPS outage, failing GPS checks), the control of each MPC solve step, pid-mpc
@@ -63,7 +67,7 @@ from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
-from autopilot.types import ControlOutput, SensorReading
+from autopilot.types import ControlOutput, RefSample, SensorReading
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics.kernels import quad_step
 from sitl.dynamics.period import step_periods
@@ -191,7 +195,7 @@ def _solved(mem, sl, sv, status, elapsed_s):
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, qpd, ws, pid_i, sl,
-                sv):
+                sv, disarmed):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
@@ -265,16 +269,27 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 if math.isnan(ck[22]) or (ck[24] >= 0 and t - ck[22] >= ck[24]):
                     reason = EXIT_GROUND
                     break
-            C.element_sample(el, t, two, ref)
-            idle = landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
-            solve = kind == KIND_MPC and not idle and not grounded and mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV]
+            if disarmed:  # Autopilot._reference disarmed: the reading at rest ("ground")
+                ref[0], ref[1], ref[2] = rd[0], rd[1], rd[2]
+                for i in range(3, 9):
+                    ref[i] = 0.0
+                ref[9], ref[10] = rd[12], 0.0
+            else:
+                C.element_sample(el, t, two, ref)
+            idle = not disarmed and landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
+            solve = kind == KIND_MPC and not disarmed and not idle and not grounded and \
+                mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV]
             if kind == KIND_MPC and (idle or (solve and sl[6] >= SV_N)):
                 reason = EXIT_MPC  # a controller reset, or the stretch's solve record full: AdaptivePidMpc's step
                 break
             if fence_due:
                 ck[9] = t + ck[10]
             ck[15], ck[17] = ground_t, since
-            if idle:
+            if disarmed:  # Autopilot.update disarmed: no output (rotors stopped), the attitude as setpoint
+                for i in range(8):
+                    ctl[i] = 0.0
+                ctl[8], ctl[9], ctl[10] = rd[10], rd[11], rd[12]
+            elif idle:
                 # idle on the ground (Autopilot.update): idle rotors, controller reset
                 for i in range(4):
                     ctl[i], ctl[4 + i] = ck[25], 0.0
@@ -332,7 +347,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     row[45 + i] = ctl[i]
                 row[49], row[50], row[51] = ctl[11], ctl[12], ctl[13]
                 C.to_geodetic(geo, geo[16], s[0], s[1], s[2], row, 52)
-                row[55] = ck[23]
+                row[55] = 1.0 if disarmed else ck[23]  # (no internals in the log)
                 for i in range(10):
                     row[56 + i] = ctl[14 + i]
                 if kind == KIND_MPC:
@@ -422,7 +437,7 @@ class FlightKernel:
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
                     KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
-                    self.pid_i, self.sl, self.sv)
+                    self.pid_i, self.sl, self.sv, 0)
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
@@ -460,11 +475,19 @@ class FlightKernel:
             return None
         if sim.autopilot.controller is not self.ctrl:
             return None
+        if not sim.autopilot.armed:  # on the pad, or after the auto-disarm: no element (None)
+            got = sim.autopilot.stretch_idle()
+            return None if got is None else (None, *got)
         return sim.autopilot.stretch_element(sim.dt_s * sim.ctrl_div)
 
     def _element(self, el):
         """(packed element, its stage sample, end time), cached while the element and its start stay."""
         c = self._el
+        if el is None:  # disarmed: the reference is the reading at rest, its stage "ground" (the wind's windows)
+            if c is None or c[0] is not None:
+                c = self._el = (None, 0.0, np.zeros(C.EL_N), RefSample((0.0, 0.0, 0.0), stage="ground"), math.inf)
+                self._winds = None
+            return c[2], c[3], c[4]
         if c is None or c[0] is not el or c[1] != el.t0:
             t_end = el.t_end if type(el) is not Touchdown else math.inf  # a touchdown lasts until the landing
             c = self._el = (el, el.t0, C.pack_element(el), el.sample(el.t0), t_end)
@@ -519,7 +542,8 @@ class FlightKernel:
         ck[18] = 1.0 if nav_landed else 0.0
         ck[21] = 1.0 if sim.touchdown_t is None and ref0.stage == "landing" else 0.0
         ck[22] = math.nan if ap.landed_since_s is None else ap.landed_since_s
-        ck[23] = 1.0 if ap.idle_on_ground else 0.0
+        disarmed = el is None
+        ck[23] = 1.0 if ap.idle_on_ground and not disarmed else 0.0  # (the auto-disarm acts only armed)
         self.ctl[0:4] = sim.rotor_cmd
         self.wind_last[:] = sim.wind_mps
         self.clock[0] = quad.t_s
@@ -531,7 +555,8 @@ class FlightKernel:
         mem, mcfg = (self.ctrl.compiled.mem, self.ctrl.compiled.cfg) if self.mpc else self._no_mem
         qpd, ws = self._no_qp
         sl = self.sl
-        if self.mpc:  # the last solve as the log internals carry it, the budget, the stage's code
+        kind = KIND_PID if disarmed else self.kind  # (disarmed, no controller runs)
+        if kind == KIND_MPC:  # the last solve as the log internals carry it, the budget, the stage's code
             cu = self.ctrl.compiled
             qpd, ws = cu.qpd, cu.ws
             last = self.ctrl.stretch_internals()
@@ -548,10 +573,10 @@ class FlightKernel:
         k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                             self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp,
-                                            self.geo, self.kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
-                                            self.pid_i, sl, self.sv)
+                                            self.geo, kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
+                                            self.pid_i, sl, self.sv, int(disarmed))
         self.last_reason = reason
-        if self.mpc and sl[6] > 0:
+        if kind == KIND_MPC and sl[6] > 0:
             self.ctrl.stretch_solved(self.sv[:int(sl[6])])
         if reason == EXIT_MPC or sensed:
             self._stop_k = k
@@ -598,7 +623,6 @@ class FlightKernel:
 
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
-        dt = sim.dt_s
         quad.stepped(float(self.clock[0]))
         C.set_pid_state(self.pid, ps)
         if self.mpc:
@@ -615,20 +639,35 @@ class FlightKernel:
                                         (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]),
                                         r[19] != 0.0)
                 sim.estimator.update(reading)
-            ref = el.sample(t_c)
             c = self.ctl.tolist()
-            idle = ck[23] != 0.0
-            internals = {} if idle else {"a_cmd": (c[11], c[12], c[13])}
-            if self.mpc and not idle:  # AdaptivePidMpc._apply's
-                internals.update({"a_pid": (c[14], c[15], c[16]), "delta": self.ctrl.delta,
-                                  "d_hat": (c[21], c[22], c[23]), **self.ctrl.stretch_internals()})
-            out = ControlOutput((c[4], c[5], c[6], c[7]), (c[0], c[1], c[2], c[3]), (c[8], c[9], c[10]),
-                                internals)
             g, since = float(ck[15]), float(ck[17])
-            ap.stretch_end(t_c, reading, ref, out, float(ck[9]), None if math.isnan(g) else g,
-                           None if math.isnan(since) else since, idle)
-            sim.ref = ref
-            sim.rotor_cmd = out.rotor_cmd_radps
+            if el is None:  # disarmed (Autopilot.update): the reading at rest, no output
+                ref = RefSample(reading.pos_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), reading.euler_rad[2], 0.0, "ground")
+                out = ControlOutput((0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0), reading.euler_rad)
+                ap.stretch_idle_end(t_c, reading, ref, out, float(ck[9]), None if math.isnan(g) else g)
+                sim.ref = ref
+                sim.rotor_cmd = out.rotor_cmd_radps
+            else:
+                self._commit_armed(el, t_c, reading, c, g, since)
+        self._commit_world(k, ns, in_mission, reason)
+
+    def _commit_armed(self, el, t_c: float, reading, c: list, g: float, since: float) -> None:
+        """The autopilot's state after a stretch flown armed (its last control step at t_c)."""
+        sim, ap, ck = self.sim, self.sim.autopilot, self.ck
+        ref = el.sample(t_c)
+        idle = ck[23] != 0.0
+        internals = {} if idle else {"a_cmd": (c[11], c[12], c[13])}
+        if self.mpc and not idle:  # AdaptivePidMpc._apply's
+            internals.update({"a_pid": (c[14], c[15], c[16]), "delta": self.ctrl.delta,
+                              "d_hat": (c[21], c[22], c[23]), **self.ctrl.stretch_internals()})
+        out = ControlOutput((c[4], c[5], c[6], c[7]), (c[0], c[1], c[2], c[3]), (c[8], c[9], c[10]), internals)
+        ap.stretch_end(t_c, reading, ref, out, float(ck[9]), None if math.isnan(g) else g,
+                       None if math.isnan(since) else since, idle)
+        sim.ref = ref
+        sim.rotor_cmd = out.rotor_cmd_radps
+
+    def _commit_world(self, k: int, ns: int, in_mission: bool, reason: int) -> None:
+        sim, quad, ck, dt = self.sim, self.sim.quad, self.ck, self.sim.dt_s
         sim.wind_mps = tuple(self.wind_last.tolist())
         if ck[11] != 0.0:
             sim.airborne_seen = True
@@ -645,9 +684,10 @@ class FlightKernel:
         FlightSample objects to the others."""
         sim = self.sim
         ref = sim.ref
+        armed = sim.autopilot.armed
         block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
-                            in_mission, self.ctrl.stretch_internals() if self.mpc else None,
-                            sim.estimator.flags() if self.sensing else None)
+                            in_mission, self.ctrl.stretch_internals() if self.mpc and armed else None,
+                            sim.estimator.flags() if self.sensing else None, armed)
         records = None
         for sink in sim.sinks:
             on_block = getattr(sink, "on_block", None)

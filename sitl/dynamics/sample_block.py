@@ -16,14 +16,15 @@ class SampleBlock:
     constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
     arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
 
-    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags")
+    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags", "armed")
 
     def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
-                 in_mission: bool, mpc: dict | None = None, est_flags: int | None = None) -> None:
+                 in_mission: bool, mpc: dict | None = None, est_flags: int | None = None, armed: bool = True) -> None:
         self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
         self.mode, self.in_mission = mode, in_mission
         self.mpc = mpc  # pid-mpc: AdaptivePidMpc.stretch_internals (its gains; each row has its last solve)
         self.est_flags = est_flags  # realistic sensing: ESTIMATOR_STATUS_FLAGS (all valid over a stretch)
+        self.armed = armed  # False: a stretch on the pad or after the auto-disarm (rows without internals)
 
     @property
     def sensing(self) -> bool:
@@ -60,7 +61,7 @@ class SampleBlock:
             _z(c[18], c[19], c[20]), _z(c[21], c[22], c[23]), _z(c[24], c[25], c[26]), c[27],
             _z(c[28], c[29], c[30]), rep(self.stage), rep(self.leg), rep(self.heading_rad), _z(c[31], c[32], c[33]),
             _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
-            _z(c[45], c[46], c[47], c[48]), rep(True), rep(self.mode), rep(self.in_mission), internals, *sensing))
+            _z(c[45], c[46], c[47], c[48]), rep(self.armed), rep(self.mode), rep(self.in_mission), internals, *sensing))
 
     def estimate_records(self) -> list[dict]:
         """The fields autopilot/mission/estimation_metrics.py reads (truth and estimate of position and attitude,
