@@ -20,9 +20,6 @@ from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, load_
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# the numba tests share one xdist worker (tests/conftest.py): a fresh clone compiles the kernels once, not once per
-# worker (about 18 CPU-s cold)
-pytestmark = pytest.mark.xdist_group("numba")
 STATE = ("pos_m", "vel_mps", "quat", "omega_radps", "rotor_radps", "last_force_n", "last_accel_body", "last_u",
          "on_ground", "t_s", "thrust_factor")
 

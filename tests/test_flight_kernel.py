@@ -40,10 +40,6 @@ from sitl.sim import (
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# the numba tests share one xdist worker (tests/conftest.py): a fresh clone compiles the kernels once, not once per
-# worker (about 18 CPU-s cold)
-pytestmark = pytest.mark.xdist_group("numba")
-
 
 def test_mixer_equals_the_reference_inside_and_beyond_saturation():
     af = Airframe()

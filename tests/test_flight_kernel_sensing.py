@@ -47,8 +47,6 @@ from sitl.sim import (
 ROOT = Path(__file__).resolve().parent.parent
 PLAN = ROOT / "missions" / "paper_table1.plan"
 
-pytestmark = pytest.mark.xdist_group("numba")  # (tests/test_flight_kernel.py: one worker compiles the kernels)
-
 
 # ---------------------------------------------------------------------------------------------- the sensors
 def _random_state(q, rng, t: float) -> None:

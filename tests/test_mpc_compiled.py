@@ -32,9 +32,6 @@ from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_m
 
 PAPER = Path(__file__).resolve().parent.parent / "missions" / "paper_table1.plan"
 
-# the numba tests share one xdist worker (tests/conftest.py): a fresh clone compiles the kernels once, not once per
-# worker (about 18 CPU-s cold)
-pytestmark = pytest.mark.xdist_group("numba")
 T3_PARAMS = {"MPC_DA_MAX": 0.3}  # the correction bound binds (OSQP converges on every QP of this flight)
 T3_THRUST = {"MPC_DA_MAX": 0.3, "AP_MOT_WMAX": 750.0}  # + thrust rows bind from take-off, some QPs infeasible
 T4_PARAMS = {"MPC_TILTMAX_AIR": 5.0}  # tilt rows bind at 10-18 s
@@ -45,8 +42,9 @@ def fly(wind: str, params: dict, solver: int, max_sim_s: float | None = None):
     """A headless flight recording every QP: (theta, q, l, u, delta0, iters) for the reference, theta for the
     compiled path."""
     sim = Simulation(SimConfig(mission=load_mission(PAPER), wind=wind, controller="pid-mpc", seed=1,
-                               params={**params, "MPC_QP_SOLVER": solver}, core="python"))  # (every step's
-    # QP through CompiledUpperLevel.step, where this records it; the flight kernel's solves: test_flight_kernel)
+                               params={**params, "MPC_QP_SOLVER": solver},
+                               core="python" if solver else "numba"))  # (solver 1: every step's QP through
+    # CompiledUpperLevel.step, where this records it; the flight kernel's own solves: test_flight_kernel)
     ctrl = sim.autopilot.controller
     rec: list = []
     if solver == 0:
