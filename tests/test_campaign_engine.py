@@ -89,7 +89,7 @@ def test_killed_campaign_resumes_to_the_uninterrupted_result(tmp_path):
     recorded = [json.loads(x)["seed"] for x in runs.read_text().splitlines()[1:] if x.endswith("}")]
     # the kill fell mid-campaign (the wait above may time out, or all four may be flown first): some seeds
     # recorded, some left, so that --resume below has both kinds to handle
-    assert 1 <= len(recorded) < 4, recorded
+    assert 0 < len(recorded) < 4, recorded
     with open(runs, "a") as f:  # a write cut by the kill
         f.write('{"seed": 4, "metr')
     r = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=180)

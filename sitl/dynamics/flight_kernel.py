@@ -42,11 +42,14 @@ the land detector and the commander's checks as armed.
 
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
 sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
-(the alignment on the pad, a GPS outage, failing GPS checks), the control of each MPC solve step, pid-mpc
-with the Python/OSQP upper level (MPC_QP_SOLVER 0), wind that reads the position (Dryden), other modes. A
-linked vehicle (`sitl run`) is covered: the kernel stops before the data-link timeout could act, and a
-solve's wall-time budget acts on the solve steps, which are the reference's. tests/test_flight_kernel.py and
-tests/test_flight_kernel_sensing.py hold whole flights equal to the reference bit for bit.
+(the alignment on the pad, a GPS outage, failing GPS checks), pid-mpc with the Python/OSQP upper level
+(MPC_QP_SOLVER 0), wind that reads the position (Dryden), other modes. A linked vehicle (`sitl run`) is
+covered: the kernel stops before the data-link timeout could act, and applies a real-time solve's wall-time
+budget as the reference does. tests/test_flight_kernel.py and tests/test_flight_kernel_sensing.py hold whole
+flights equal to the reference bit for bit.
+
+This module is the Python side (FlightKernel: packing the state, a stretch, its samples and the state it
+leaves); the compiled stretch itself, `fly_stretch` and its layouts, is sitl/dynamics/stretch_kernel.py.
 """
 
 from __future__ import annotations
@@ -54,334 +57,39 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from autopilot.autopilot import IDLE_RADPS, LAND_CONFIRM_S
 from autopilot.commander import FENCE_CHECK_S
 from autopilot.control import compiled as C
 from autopilot.control import mpc_compiled as mc
-from autopilot.control.compiled import PS_N
 from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
-from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
 from autopilot.types import ControlOutput, RefSample, SensorReading
-from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
-from sitl.dynamics.kernels import quad_step
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.sample_block import SampleBlock
+from sitl.dynamics.stretch_kernel import (
+    BW_N,
+    CK_N,
+    EXIT_MPC,
+    EXIT_TOUCHDOWN,
+    EXIT_WINDOW,
+    KIND_MPC,
+    KIND_PID,
+    MAX_STRETCH,
+    NS,
+    RD_N,
+    SL_N,
+    SNAP_N,
+    SV_N,
+    WIND_BLOCK,
+    fly_stretch,
+)
 from sitl.sensors import compiled as SC
 from sitl.sensors.ideal import SensorModel
 from sitl.sensors.suite import SensorSuite
-
-MAX_STRETCH = 20000  # physics steps per call at most (buffers)
-WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
-NS = 108  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
-# ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
-# rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,
-# delta 59-62, d_hat 63-65; realistic sensing (sample_fields.fill_sensing): the estimate pos 66-68, vel 69-71,
-# quat 72-75, euler 76-78; IMU t 79, gyro 80-82, accel 83-85; GPS t 86, lat lon alt 87-89, vel 90-92, eph 93,
-# epv 94, satellites 95, fix 96; baro t 97, pressure 98, temperature 99; mag t 100, field 101-103
-RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
-CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed 2, fd roll on 3, roll limit 4,
-# fd pitch on 5, pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
-# last control time 12, samples wanted 13, landed 14, land-detector ground time 15 (NaN: none), navigator
-# touchdown timer running 16, its start 17 (NaN: none), navigator landed 18, LAND_CONFIRM_S 19,
-# LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
-# COM_DISARM_LAND 24, idle rotor speed 25
-(EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
- EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
-SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
-KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
-SL_N = 7  # pid-mpc's last solve as its log internals carry it: solve_ms 0, status code 1 (mpc_compiled.status_code),
-# fallback 2, iterations 3; the wall-time budget s 4 (0: none), the stage code 5, solves in this stretch 6
-SV_N = 4096  # solves one stretch records at most (rows: wall s, status, iterations, over budget)
-BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4, last t 5, has last 6, km 7,
-# cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
-
-
-@njit(cache=True)
-def battery_update(bw, t, w0, w1, w2, w3):
-    """sitl.battery.Battery.update in place on bw."""
-    dt = 0.0 if bw[6] == 0.0 else t - bw[5]
-    bw[5], bw[6] = t, 1.0
-    km = bw[7]
-    shaft = 0.0
-    for w in (w0, w1, w2, w3):
-        aw = abs(w)
-        shaft += km * aw * aw * aw
-    power = shaft / EFFICIENCY + AVIONICS_W
-    n = bw[8]
-    rem = 1.0 - bw[0] / bw[11]
-    rem = rem if rem > 0.0 else 0.0
-    soc = 0.0 if 0.0 > rem else rem
-    soc = 1.0 if 1.0 < soc else soc
-    vc, ve = bw[9], bw[10]
-    ocv = (ve + (vc - ve) * (1.0 - math.pow(1.0 - soc, bw[13]))) * n
-    r = CELL_RESISTANCE_OHM * n
-    disc = ocv * ocv - 4.0 * r * power
-    current = (ocv - math.sqrt(disc)) / (2.0 * r) if disc > 0 else ocv / (2.0 * r)
-    bw[2], bw[3] = current, power
-    if bw[12] != 0.0:
-        ocv = ve * n
-    bw[4] = ocv - current * r
-    if dt > 0:
-        bw[0] += current * dt / 3.6
-        bw[1] += power * dt
-
-
-@njit(cache=True)
-def _read(s, a, clock, rd):
-    for i in range(13):
-        rd[i if i < 10 else i + 3] = s[i]
-    C.quat_to_euler(s[6], s[7], s[8], s[9], rd, 10)
-    rd[16], rd[17], rd[18] = a[3], a[4], a[5]
-    rd[19] = a[10]
-    rd[20] = clock[0]
-
-
-@njit(cache=True)
-def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    """The state one control step's sensing and estimation can change (the history row it may write next)."""
-    o = 0
-    for v in (ss, last, es, x, rd, hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]):
-        for i in range(len(v)):
-            snap[o + i] = v[i]
-        o += len(v)
-    for i in range(4):
-        snap_nk[i] = nk[i]
-    snap_p[:, :] = P
-
-
-@njit(cache=True)
-def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    o = 0
-    for v in (ss, last, es, x, rd):
-        for i in range(len(v)):
-            v[i] = snap[o + i]
-        o += len(v)
-    row = hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]
-    for i in range(6):
-        row[i] = snap[o + i]
-    for i in range(4):
-        nk[i] = snap_nk[i]
-    P[:, :] = snap_p
-
-
-@njit(cache=True)
-def _solved(mem, sl, sv, status, elapsed_s):
-    """After a solve in the kernel: AdaptivePidMpc._update_compiled's wall-time budget (a late but valid solution
-    held for the next control step), the solve recorded for its statistics, the log internals' last solve."""
-    budget = sl[4]
-    ok = status > 0
-    over = budget > 0.0 and elapsed_s > budget
-    if ok and over:
-        for i in range(4):
-            mem[mc.PENDING + i] = mem[mc.DELTA + i]
-            mem[mc.DELTA + i] = 0.0
-        mem[mc.HAS_PENDING] = 1.0
-    n = int(sl[6])
-    sv[n, 0], sv[n, 1], sv[n, 2], sv[n, 3] = elapsed_s, status, mem[mc.ITERS], 1.0 if over else 0.0
-    sl[6] = n + 1
-    sl[0] = elapsed_s * 1e3
-    sl[1] = mc.OVER_BUDGET if over else status
-    sl[2] = 1.0 if (not ok or over) else 0.0
-    sl[3] = mem[mc.ITERS]
-
-
-@njit(cache=True)
-def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
-                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
-                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, qpd, ws, pid_i, sl,
-                sv, disarmed):
-    """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
-    whether step k's sensing ran).
-    sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
-    give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_restore) for the
-    reference to take whole; at a step that stops after the reading (an MPC solve due, a check that may act)
-    the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
-    where the stretch made no progress: taken back)."""
-    two = pp[C.P_TWO]
-    f = np.empty(4)
-    k = k0
-    ns = 0
-    sensed = -1
-    reason = EXIT_WINDOW
-    want = ck[13] != 0.0
-    while k < k_end:
-        t = k * dt
-        if k % ctrl_div == 0:
-            if t >= ck[0]:
-                reason = EXIT_ELEMENT
-                break
-            if t >= ck[1] - 1e-9:
-                reason = EXIT_FAULT
-                break
-            if sensing:
-                tc = clock[0]
-                if SC.sense_blocked(sp, ss, nk, gq, tc):
-                    reason = EXIT_NOISE  # a new block of normals (or a ring slot): the reference's step
-                    break
-                _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
-                sensed = k
-                got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
-                if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd) != 0:
-                    reason = EXIT_SENSING
-                    break
-            else:
-                _read(s, a, clock, rd)
-            grounded = rd[19] != 0.0
-            landed = ck[14] != 0.0
-            # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
-            ground_t, since = ck[15], ck[17]
-            if grounded:
-                ground_t = t if math.isnan(ground_t) else ground_t
-                if not landed and t - ground_t >= ck[19]:
-                    reason = EXIT_GROUND
-                    break
-                if ck[16] != 0.0:
-                    since = t if math.isnan(since) else since
-                    if t - since >= ck[20] and ck[18] == 0.0:
-                        reason = EXIT_GROUND
-                        break
-            else:
-                ground_t = math.nan
-                if landed and rd[2] > 0.05:
-                    reason = EXIT_GROUND
-                    break
-                if ck[16] != 0.0:
-                    since = math.nan
-            # commander: failure detector (in flight), battery level, fence checks
-            if not landed and ck[2] != 0.0 and ((ck[3] != 0.0 and abs(rd[10]) > ck[4])
-                                                or (ck[5] != 0.0 and abs(rd[11]) > ck[6])):
-                reason = EXIT_FAILURE_DETECTOR
-                break
-            if C.monitor_charge_state(bm) > ck[7]:
-                reason = EXIT_BATTERY
-                break
-            fence_due = t >= ck[9]
-            if fence_due and ck[8] != 0.0 and not landed:
-                reason = EXIT_FENCE
-                break
-            if ck[23] != 0.0:  # Commander._auto_disarm, idle on the ground since the last step
-                if math.isnan(ck[22]) or (ck[24] >= 0 and t - ck[22] >= ck[24]):
-                    reason = EXIT_GROUND
-                    break
-            if disarmed:  # Autopilot._reference disarmed: the reading at rest ("ground")
-                ref[0], ref[1], ref[2] = rd[0], rd[1], rd[2]
-                for i in range(3, 9):
-                    ref[i] = 0.0
-                ref[9], ref[10] = rd[12], 0.0
-            else:
-                C.element_sample(el, t, two, ref)
-            idle = not disarmed and landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
-            solve = kind == KIND_MPC and not disarmed and not idle and not grounded and \
-                mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV]
-            if kind == KIND_MPC and (idle or (solve and sl[6] >= SV_N)):
-                reason = EXIT_MPC  # a controller reset, or the stretch's solve record full: AdaptivePidMpc's step
-                break
-            if fence_due:
-                ck[9] = t + ck[10]
-            ck[15], ck[17] = ground_t, since
-            if disarmed:  # Autopilot.update disarmed: no output (rotors stopped), the attitude as setpoint
-                for i in range(8):
-                    ctl[i] = 0.0
-                ctl[8], ctl[9], ctl[10] = rd[10], rd[11], rd[12]
-            elif idle:
-                # idle on the ground (Autopilot.update): idle rotors, controller reset
-                for i in range(4):
-                    ctl[i], ctl[4 + i] = ck[25], 0.0
-                ctl[8], ctl[9], ctl[10] = rd[10], rd[11], rd[12]
-                for i in range(PS_N):
-                    ps[i] = 0.0
-                ck[23] = 1.0
-            elif kind == KIND_MPC:
-                # AdaptivePidMpc._update_compiled on a step without a solve: the PID's outer loop, the rotor
-                # model and observer (mpc_compiled.mpc_observe), the held correction, the PID's inner loops
-                ax, ay, az = C.pid_acceleration(pp, ps, rd, ref, ctrl_dt, grounded)
-                if solve:  # _update_compiled's CompiledUpperLevel.step with a solve, timed around it as there
-                    t0 = monotonic_s()
-                    mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt,
-                                   grounded)
-                    pid_i[0], pid_i[1], pid_i[2], pid_i[3] = ps[0], ps[1], ps[2], ps[5]
-                    status = mc.mpc_solve(mem, mcfg, qpd, ws, rd, ref, pid_i, int(sl[5]))
-                    _solved(mem, sl, sv, status, monotonic_s() - t0)
-                else:
-                    mc.mpc_observe(mem, mcfg, rd[6], rd[7], rd[8], rd[9], rd[16], rd[17], rd[18], ctrl_dt,
-                                   grounded)
-                dx, dy, dz, dr = mem[mc.DELTA], mem[mc.DELTA + 1], mem[mc.DELTA + 2], mem[mc.DELTA + 3]
-                yaw_rate = ref[10] + dr if dr != 0.0 else ref[10]
-                C.pid_from_acceleration(pp, ps, rd, ref, ax + dx, ay + dy, az + dz, yaw_rate, ctrl_dt, grounded, f,
-                                        ctl)
-                for i in range(4):
-                    mem[mc.CMD + i] = ctl[i]
-                    ctl[17 + i] = mem[mc.DELTA + i]
-                ctl[14], ctl[15], ctl[16] = ax, ay, az
-                for i in range(3):
-                    ctl[21 + i] = mem[mc.D_HAT + i]
-                ck[23] = 0.0
-            else:
-                C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
-                ck[23] = 0.0
-            ck[12] = t
-        if k % sample_div == 0:
-            battery_update(bw, t, s[13], s[14], s[15], s[16])
-            C.monitor_update(bm, t, bw[4], bw[2])
-            if want:
-                row = smp[ns]
-                row[0] = t
-                for i in range(13):
-                    row[1 + i if i < 10 else 4 + i] = s[i]
-                C.quat_to_euler(s[6], s[7], s[8], s[9], row, 11)
-                row[17] = a[10]
-                for i in range(10):
-                    row[18 + i] = ref[i]
-                row[28], row[29], row[30] = ctl[8], ctl[9], ctl[10]
-                row[31], row[32], row[33] = wind_last[0], wind_last[1], wind_last[2]
-                row[34], row[35], row[36] = a[0], a[1], a[2]
-                for i in range(4):
-                    row[37 + i] = a[6 + i]
-                    row[41 + i] = s[13 + i]
-                    row[45 + i] = ctl[i]
-                row[49], row[50], row[51] = ctl[11], ctl[12], ctl[13]
-                C.to_geodetic(geo, geo[16], s[0], s[1], s[2], row, 52)
-                row[55] = 1.0 if disarmed else ck[23]  # (no internals in the log)
-                for i in range(10):
-                    row[56 + i] = ctl[14 + i]
-                if kind == KIND_MPC:
-                    for i in range(4):
-                        row[104 + i] = sl[i]
-                if sensing:
-                    for i in range(13):
-                        row[66 + i] = rd[i]
-                    row[79] = last[0]
-                    for i in range(6):
-                        row[80 + i] = last[2 + i]
-                    for i in range(9):
-                        row[86 + i] = last[8 + i]
-                    row[95], row[96] = last[19], last[18]
-                    for i in range(7):
-                        row[97 + i] = last[20 + i]
-                ns += 1
-        j = k - k0
-        wx, wy, wz = winds[j, 0], winds[j, 1], winds[j, 2]
-        quad_step(s, a, pv, dt, ctl[0], ctl[1], ctl[2], ctl[3], wx, wy, wz, integrator)
-        clock[0] += dt
-        wind_last[0], wind_last[1], wind_last[2] = wx, wy, wz
-        k += 1
-        if a[10] == 0.0:
-            ck[11] = 1.0
-        elif ck[11] != 0.0 and ck[21] != 0.0:
-            reason = EXIT_TOUCHDOWN  # Simulation.step's touchdown time: Python records it
-            break
-    if sensed == k:  # stopped after this step's sensing, before its control
-        if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
-            _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
-            sensed = -1
-        # else the reference takes it from its control on, on this reading (Simulation.presensed)
-    return k, ns, reason, sensed == k
 
 
 class FlightKernel:
