@@ -224,21 +224,8 @@ class AdaptivePidMpc:
         elapsed = time.perf_counter() - t0
         m = c.mem
         if status != mc.NO_SOLVE:
-            ok = status > 0
-            budget = self.qp.cfg.budget_s
-            over = budget > 0.0 and elapsed > budget
-            if ok and over:  # as _solve: a late but valid solution applies from the next control step
-                m[mc.PENDING:mc.PENDING + 4] = m[mc.DELTA:mc.DELTA + 4]
-                m[mc.HAS_PENDING] = 1.0
-                m[mc.DELTA:mc.DELTA + 4] = 0.0
-            fallback = not ok or over
-            self.fallbacks += fallback
-            ms = elapsed * 1e3
-            it = int(m[mc.ITERS])
-            self.solve_ms.append(ms)
-            self.iters.append(it)
-            self._last = {"solve_ms": ms, "status": "over budget" if over else mc.STATUS_TEXT[status],
-                          "fallback": fallback, "iters": it}
+            over = mc.apply_budget(m, self.qp.cfg.budget_s, status, elapsed)  # (as _solve)
+            self._count_solve(elapsed, status, m[mc.ITERS], over)
         self.delta = tuple(m[mc.DELTA:mc.DELTA + 4].tolist())
         return self._apply(s, ref, dt_s, on_ground, a_pid, tuple(m[mc.D_HAT:mc.D_HAT + 3].tolist()))
 
@@ -278,17 +265,19 @@ class AdaptivePidMpc:
     def stretch_solved(self, solves) -> None:
         """The solves a compiled stretch took (rows: wall s around the compiled step, status, iterations, over
         budget), counted as `_update_compiled` counts its own: statistics, fallbacks, the last solve."""
-        mc = self._mc
         for elapsed_s, status, iters, over in solves.tolist():
-            ok = status > 0
-            fallback = not ok or over != 0.0
-            self.fallbacks += fallback
-            ms = elapsed_s * 1e3
-            it = int(iters)
-            self.solve_ms.append(ms)
-            self.iters.append(it)
-            self._last = {"solve_ms": ms, "status": "over budget" if over else mc.STATUS_TEXT[int(status)],
-                          "fallback": fallback, "iters": it}
+            self._count_solve(elapsed_s, status, iters, over != 0.0)
+
+    def _count_solve(self, elapsed_s: float, status, iters, over: bool) -> None:
+        """One compiled solve into the statistics, the fallbacks and the log internals' last solve."""
+        fallback = not status > 0 or over
+        self.fallbacks += fallback
+        ms = elapsed_s * 1e3
+        it = int(iters)
+        self.solve_ms.append(ms)
+        self.iters.append(it)
+        self._last = {"solve_ms": ms, "status": "over budget" if over else self._mc.STATUS_TEXT[int(status)],
+                      "fallback": fallback, "iters": it}
 
     def stretch_internals(self) -> dict:
         """The log internals that stay as they are between two solves (status of the last solve, gains)."""

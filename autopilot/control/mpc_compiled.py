@@ -42,6 +42,17 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.control.mpc_status import (  # noqa: F401 (the codes, re-exported: mpc.py, the kernels, tests)
+    FAILED_INFEASIBLE,
+    FAILED_MAX_ITER,
+    NO_SOLVE,
+    OVER_BUDGET,
+    SOLVED_ACTIVE,
+    SOLVED_EXACT,
+    STATUS_TEXT,
+    status_code,
+    status_text,
+)
 from autopilot.control.qp_dual import (
     DUAL_INFEASIBLE,
     DUAL_OPTIMAL,
@@ -54,23 +65,6 @@ JERK_MAX_MPS3 = 10.0  # as mpc.py
 SOLVE_TOL = 1e-9  # dual solver: a row is satisfied when violated by at most this (per unit normal)
 SOLVE_MAX_ITER = 200
 
-NO_SOLVE, SOLVED_EXACT, SOLVED_ACTIVE, FAILED_INFEASIBLE, FAILED_MAX_ITER = 0, 1, 2, -1, -2
-STATUS_TEXT = {SOLVED_EXACT: "solved", SOLVED_ACTIVE: "solved", FAILED_INFEASIBLE: "primal infeasible",
-               FAILED_MAX_ITER: "maximum iterations reached"}
-OVER_BUDGET = 99  # a valid solution past the wall-time budget (AdaptivePidMpc's "over budget")
-_CODE_TEXT = {NO_SOLVE: "idle", OVER_BUDGET: "over budget", **STATUS_TEXT}
-_TEXT_CODE = {"idle": NO_SOLVE, "over budget": OVER_BUDGET, "solved": SOLVED_EXACT,
-              "primal infeasible": FAILED_INFEASIBLE, "maximum iterations reached": FAILED_MAX_ITER}
-
-
-def status_code(text: str) -> int:
-    """The code of a solve status as the log internals say it (AdaptivePidMpc._last["status"])."""
-    return _TEXT_CODE[text]
-
-
-def status_text(code: float) -> str:
-    """The log internals' status of a code (status_code's inverse; both solved codes say "solved")."""
-    return _CODE_TEXT[int(code)]
 
 # mem layout
 W, CMD, D, RAW, DELTA, PENDING, HAS_PENDING, DSS_LAST, AREF_LAST, HAS_AREF, STAGE_LAST, SINCE, ITERS, D_HAT = (
@@ -338,6 +332,20 @@ def mpc_solve(mem, cfg, qpd, ws, sens, ref, pid_i, stage: int) -> int:
     for c in range(4):
         mem[DELTA + c] = x[c * nu] if status > 0 else 0.0
     return status
+
+
+@njit(cache=True)
+def apply_budget(mem, budget_s: float, status: int, elapsed_s: float) -> bool:
+    """The wall-time budget of a real-time vehicle on a step that solved (0: none): a valid solution that came
+    later than budget_s is held (PENDING) and applies from the next control step, as an asynchronous solver's
+    would; this step keeps delta = 0. Returns whether the step ran over."""
+    over = budget_s > 0.0 and elapsed_s > budget_s
+    if status > 0 and over:
+        for i in range(4):
+            mem[PENDING + i] = mem[DELTA + i]
+            mem[DELTA + i] = 0.0
+        mem[HAS_PENDING] = 1.0
+    return over
 
 
 @njit(cache=True)

@@ -257,6 +257,17 @@ def _output(x, m, t, on_ground, rd):
 
 # ---------------------------------------------------------------------------------------------- ekf_core's maths
 @njit(cache=True)
+def _exp_half(hx, hy, hz):
+    """The unit quaternion exp((hx, hy, hz)) of a half rotation vector, as ekf_core writes it out in
+    propagate_nominal and inject (the small-angle branch below 1e-12 rad)."""
+    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
+    if ang > 1e-12:
+        s = math.sin(ang) / ang
+        return math.cos(ang), hx * s, hy * s, hz * s
+    return 1.0, hx, hy, hz
+
+
+@njit(cache=True)
 def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
     """ekf_core.propagate_nominal."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -269,13 +280,7 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
     vx1 = vx0 + awx * dt
     vy1 = vy0 + awy * dt
     vz1 = vz0 + (awz - g) * dt
-    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
-    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ang > 1e-12:
-        s = math.sin(ang) / ang
-        dw, dx_, dy_, dz_ = math.cos(ang), hx * s, hy * s, hz * s
-    else:
-        dw, dx_, dy_, dz_ = 1.0, hx, hy, hz
+    dw, dx_, dy_, dz_ = _exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
     nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
     nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
     ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
@@ -327,13 +332,7 @@ def inject(x, dx):
         x[i] += dx[i]
     for i in range(6):
         x[10 + i] += dx[9 + i]
-    hx, hy, hz = 0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8]
-    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ang > 1e-12:
-        s = math.sin(ang) / ang
-        dw, ex, ey, ez = math.cos(ang), hx * s, hy * s, hz * s
-    else:
-        dw, ex, ey, ez = 1.0, hx, hy, hz
+    dw, ex, ey, ez = _exp_half(0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8])
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     nw = dw * qw - ex * qx - ey * qy - ez * qz
     nx = dw * qx + ex * qw + ey * qz - ez * qy

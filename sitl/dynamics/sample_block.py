@@ -7,7 +7,7 @@ import itertools
 
 import numpy as np
 
-from autopilot.control.mpc_compiled import status_text
+from autopilot.control.mpc_status import status_text
 from sitl.sample import FlightSample
 
 

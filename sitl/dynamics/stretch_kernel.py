@@ -116,14 +116,8 @@ def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
 def _solved(mem, sl, sv, status, elapsed_s):
     """After a solve in the kernel: AdaptivePidMpc._update_compiled's wall-time budget (a late but valid solution
     held for the next control step), the solve recorded for its statistics, the log internals' last solve."""
-    budget = sl[4]
     ok = status > 0
-    over = budget > 0.0 and elapsed_s > budget
-    if ok and over:
-        for i in range(4):
-            mem[mc.PENDING + i] = mem[mc.DELTA + i]
-            mem[mc.DELTA + i] = 0.0
-        mem[mc.HAS_PENDING] = 1.0
+    over = mc.apply_budget(mem, sl[4], status, elapsed_s)
     n = int(sl[6])
     sv[n, 0], sv[n, 1], sv[n, 2], sv[n, 3] = elapsed_s, status, mem[mc.ITERS], 1.0 if over else 0.0
     sl[6] = n + 1
