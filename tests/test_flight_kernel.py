@@ -265,6 +265,9 @@ def test_whole_pid_mpc_flight_through_the_kernel_equals_the_per_step_loop(wind, 
     qa, qb = sa.autopilot.controller, sb.autopilot.controller
     # the solves ran in the kernel: far fewer stretches than solves, nearly every step inside one
     assert 0 < fk.stretches < 0.1 * qb.solve_stats()["solves"] and fk.steps > 0.97 * sb.step_index
+    # idle on the ground after the touchdown: the first idle step resets the controller (AdaptivePidMpc's), the
+    # kernel takes the next ones (nothing left to reset) rather than handing every one back
+    assert qb.at_reset and fk.stalls < 20
     assert sa.autopilot.landed and sb.autopilot.landed
     assert len(ca.samples) == len(cb.samples) > 4000
     names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]

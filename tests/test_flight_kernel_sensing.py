@@ -31,6 +31,7 @@ from autopilot.params import ParamStore
 from sitl.dynamics.flight_kernel import FlightKernel
 from sitl.dynamics.quadrotor import QuadParams, euler_to_quat
 from sitl.dynamics.quadrotor_compiled import make_quadrotor
+from sitl.dynamics.stretch_kernel import EXIT_NOISE
 from sitl.faults import parse_inject
 from sitl.sensors import SensorSuite
 from sitl.sensors import compiled as SC
@@ -79,13 +80,13 @@ def test_compiled_sensor_step_equals_the_models(params):
         t = k * 0.002
         _random_state(q, rng, t)
         ra = ref.read(q)
+        noise = [m.noise.arr for m in (fast.imu, fast.gps, fast.baro, fast.mag)]  # (the blocks in use only)
         if None in fast.last.values() or not SC.pack_state(fast, ss, last, gq, nk) \
-                or SC.sense_blocked(sp, ss, nk, gq, q.t_s):
+                or SC.sense_blocked(sp, ss, nk, gq, q.t_s, *noise):
             blocked += None not in fast.last.values()
             rb = fast.read(q)
             assert (rb.imu, rb.gps, rb.baro, rb.mag) == (ra.imu, ra.gps, ra.baro, ra.mag)
         else:
-            noise = [m.noise.arr for m in (fast.imu, fast.gps, fast.baro, fast.mag)]
             got = SC.sense_step(sp, ss, nk, gq, last, *noise, geo, q.s, q.a, q.t_s)
             SC.unpack_state(fast, ss, last, gq, nk)
             compiled += 1
@@ -98,6 +99,29 @@ def test_compiled_sensor_step_equals_the_models(params):
             assert all(v == vars(b)[n] for n, v in vars(a).items() if n not in ("noise", "params", "frame", "v"))
         assert fast._t_prev == ref._t_prev
     assert compiled > 5000 and blocked >= 5 and gps > 40  # both paths ran, GPS fixes delivered through the ring
+
+
+def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():
+    """_Normals.rows / consumed (the compiled sensors' view, blocks drawn ahead) interleaved with draw(): the
+    same numbers in the same order as draw() alone, across block boundaries and with every row taken."""
+    from sitl.sensors.models import BLOCK, _Normals
+
+    a, b = _Normals(np.random.default_rng(8), 3), _Normals(np.random.default_rng(8), 3)
+    want = [a.draw() for _ in range(7 * BLOCK + 5)]
+    got: list = []
+    rng = np.random.default_rng(9)
+    while len(got) < len(want):
+        if rng.random() < 0.5:
+            got.append(b.draw())
+            continue
+        need = int(rng.choice([1, 3, BLOCK - 1, BLOCK, 2 * BLOCK + 7]))
+        rows = b.rows(need)
+        k0 = b.k
+        assert len(rows) - k0 >= need
+        take = min(need if rng.random() < 0.3 else int(rng.integers(0, need + 1)), len(want) - len(got))
+        got.extend(rows[k0:k0 + take].tolist())
+        b.consumed(k0 + take)
+    assert got == want
 
 
 # ---------------------------------------------------------------------------------------------- the estimator
@@ -284,6 +308,8 @@ def test_whole_table4_flight_on_realistic_sensing_equals_the_reference(controlle
     # the control steps with an MPC solve are the reference's (one in div), and so is the alignment on the pad
     solve_share = 1.0 / sb.autopilot.controller.div if controller == "pid-mpc" else 0.0
     assert fk.steps > (0.95 - solve_share) * sb.step_index
+    # the sensors' normals drawn ahead of each stretch: no step handed back for a new block
+    assert fk.exits[EXIT_NOISE] == 0 and fk.stalls < 20
     ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in (a, b))
     ma.pop("mpc"), mb.pop("mpc")
     assert ma == mb and ma["sensors"] == "realistic"

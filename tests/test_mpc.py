@@ -335,3 +335,25 @@ def test_tiny_budget_flight_counts_every_solve_as_fallback_and_still_lands():
     assert m["landed"]
     assert m["mpc"]["solves"] > 0 and m["mpc"]["fallbacks"] == m["mpc"]["solves"]
     assert any(s.internals.get("fallback") for s in col.samples)
+
+
+def test_qp_matrices_are_built_once_per_configuration_and_never_shared():
+    """MpcQp keeps the matrices it built per (models, configuration) in the process: a second controller with
+    the same inputs gets equal matrices, in arrays of its own; other weights give other matrices."""
+    import dataclasses
+
+    from autopilot.control import mpc_qp
+
+    models, cfg = AdaptivePidMpc(ParamStore({}))._config(0.002)
+    mpc_qp._BUILT.clear()
+    a = MpcQp(models, cfg)
+    b = MpcQp(models, cfg)
+    assert len(mpc_qp._BUILT) == 1
+    arrays = [k for k, v in vars(a).items() if isinstance(v, np.ndarray)]
+    assert {"P_dense", "A_dense", "l", "u", "theta"} <= set(arrays)
+    for k in arrays:
+        assert vars(b)[k] is not vars(a)[k] and np.array_equal(vars(b)[k], vars(a)[k])
+    b.theta[:] = 1.0  # (a solve's buffer) another controller's is untouched
+    assert not a.theta.any() and not mpc_qp._BUILT[next(iter(mpc_qp._BUILT))]["theta"].any()
+    c = MpcQp(models, dataclasses.replace(cfg, w_pos=2.0 * cfg.w_pos))
+    assert len(mpc_qp._BUILT) == 2 and not np.array_equal(c.P_dense, a.P_dense)

@@ -187,8 +187,16 @@ class AdaptivePidMpc:
         self._last = {"solve_ms": 0.0, "status": "idle", "fallback": False, "iters": 0}
         if self.compiled is not None:
             self.compiled.mem[:] = self._mc.new_mem()
+        self._at_reset = True
+
+    @property
+    def at_reset(self) -> bool:
+        """True while nothing has stepped the controller since `reset()`: another reset would change nothing
+        (a compiled driver may then take an idle step on the ground itself, with no reset to run)."""
+        return self._at_reset
 
     def update(self, s: SensorReading, ref: RefSample, dt_s: float, on_ground: bool) -> ControlOutput:
+        self._at_reset = False
         if self.compiled is not None:
             return self._update_compiled(s, ref, dt_s, on_ground)
         self.rotors.advance(dt_s)
@@ -257,16 +265,27 @@ class AdaptivePidMpc:
         return (c is not None and self.qp is not None and not self._dirty and dt_s == self._dt_s
                 and c.mem[self._mc.HAS_PENDING] == 0.0)
 
-    def stretch_done(self) -> None:
-        """After a compiled stretch (it worked on the compiled arrays): the held correction as they left it."""
+    def stretch_done(self, still_reset: bool = False) -> None:
+        """After a compiled stretch (it worked on the compiled arrays): the held correction as they left it;
+        still_reset: the stretch took only idle steps on the ground (the controller is as `reset()` left it)."""
+        self._at_reset = self._at_reset and still_reset
         m = self._mc
         self.delta = tuple(self.compiled.mem[m.DELTA:m.DELTA + 4].tolist())
 
     def stretch_solved(self, solves) -> None:
         """The solves a compiled stretch took (rows: wall s around the compiled step, status, iterations, over
         budget), counted as `_update_compiled` counts its own: statistics, fallbacks, the last solve."""
-        for elapsed_s, status, iters, over in solves.tolist():
-            self._count_solve(elapsed_s, status, iters, over != 0.0)
+        n = len(solves)
+        if n == 0:
+            return
+        if n > 1:  # all but the last as arrays (the same rule as _count_solve's, element for element)
+            head = solves[:-1]
+            over = head[:, 3] != 0.0
+            self.fallbacks += int((~(head[:, 1] > 0) | over).sum())
+            self.solve_ms.extend((head[:, 0] * 1e3).tolist())
+            self.iters.extend(head[:, 2].astype(np.int64).tolist())
+        elapsed_s, status, iters, over = solves[-1].tolist()
+        self._count_solve(elapsed_s, status, iters, over != 0.0)  # (and the log internals' last solve)
 
     def _count_solve(self, elapsed_s: float, status, iters, over: bool) -> None:
         """One compiled solve into the statistics, the fallbacks and the log internals' last solve."""

@@ -36,7 +36,9 @@ against, tests/test_mpc_fast.py).
 
 from __future__ import annotations
 
+import copy
 import math
+import pickle
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -54,6 +56,8 @@ OSQP_SOLVED = "solved"
 
 
 NO_TIME_LIMIT_S = 1e10  # OSQP wants a positive limit; headless solves stop on iterations only
+BUILT_KEEP = 8  # matrices kept per process (by models and configuration): the flights of a campaign share them
+_BUILT: dict[bytes, dict] = {}
 
 
 def _time_limit(cfg: QpConfig) -> float:
@@ -119,6 +123,21 @@ class MpcQp:
 
     # ------------------------------------------------------------------ matrices
     def _build(self, models: dict[str, ChannelModel]) -> None:
+        """The matrices for these models and self.cfg; built once per process for equal inputs (a campaign's
+        flights, a parameter set back and forth) and copied from there, so no two controllers share an array."""
+        key = pickle.dumps((list(models.items()), self.cfg))
+        built = _BUILT.get(key)
+        if built is None:
+            scratch = object.__new__(type(self))  # (what __init__ set from cfg, then the matrices alone)
+            vars(scratch).update({k: getattr(self, k) for k in ("cfg", "N", "M", "nu", "block_start", "n_var")})
+            scratch._build_matrices(models)
+            built = {k: v for k, v in vars(scratch).items() if k != "cfg"}
+            if len(_BUILT) >= BUILT_KEEP:
+                _BUILT.pop(next(iter(_BUILT)))
+            _BUILT[key] = built
+        vars(self).update(copy.deepcopy(built))
+
+    def _build_matrices(self, models: dict[str, ChannelModel]) -> None:
         cfg, N, nu, M = self.cfg, self.N, self.nu, self.M
         self.models = models
         self.cc: dict[str, CondensedChannel] = {c: condense(models[c], cfg.ts_s, M) for c in CHANNELS}

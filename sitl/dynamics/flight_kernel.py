@@ -27,10 +27,11 @@ SensorSuite.read with its models' noise rows, read from their numpy blocks), the
 samples only (autopilot/estimation/ekf_compiled.py: EkfEstimator.update, ekf_core's maths) and hands the
 reading over; the sample rows carry the estimate and the latest raw samples (fill_sensing's fields). The
 kernel covers it while nothing discrete happens: no fault active, the estimator aligned, using GPS with its
-checks passed and every validity flag true. A step at which the reference would decide (a block of normals
-used up, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
+checks passed and every validity flag true (each sensor's normals are drawn ahead to cover the stretch,
+`_Normals.rows`). A step at which the reference would decide (more normals needed than drawn ahead, a GPS
+ring full, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
 flag) is taken back (the sensing state saved before it) and the reference takes it whole; at a step that
-stops after the reading (an MPC solve due, a check that may act) the sensing stands and the reference takes
+stops after the reading (a check that may act) the sensing stands and the reference takes
 the step on from its control with the kernel's reading (`Simulation.presensed`; the step is always the next
 one the loop takes). After a stretch the suite, its models and the estimator hold what the reference would
 have left (x, P and the history are the estimator's own arrays, updated in place); while neither steps in
@@ -74,6 +75,7 @@ from sitl.dynamics.stretch_kernel import (
     BW_N,
     CK_N,
     EXIT_MPC,
+    EXIT_NOISE,
     EXIT_TOUCHDOWN,
     EXIT_WINDOW,
     KIND_MPC,
@@ -131,6 +133,8 @@ class FlightKernel:
         self._winds = None  # (first step, series (n, 3)) for the cached element
         sim.params.subscribe(self._on_param)
         self.stretches = 0  # how many compiled calls made progress (tests, benchmarks)
+        self.stalls = 0  # how many stopped at their first step (the reference took it)
+        self.exits = [0] * (EXIT_NOISE + 1)  # calls per exit reason (stretch_kernel.EXIT_*)
         self.steps = 0
         self.last_reason = EXIT_WINDOW
         self._warm()
@@ -264,6 +268,7 @@ class FlightKernel:
         qpd, ws = self._no_qp
         sl = self.sl
         kind = KIND_PID if disarmed else self.kind  # (disarmed, no controller runs)
+        ck[26] = 1.0 if self.mpc and self.ctrl.at_reset else 0.0  # (idle steps need no reset: the kernel's)
         if kind == KIND_MPC:  # the last solve as the log internals carry it, the budget, the stage's code
             cu = self.ctrl.compiled
             qpd, ws = cu.qpd, cu.ws
@@ -271,7 +276,7 @@ class FlightKernel:
             sl[:] = (last["solve_ms"], mc.status_code(last["status"]), float(last["fallback"]), last["iters"],
                      self.ctrl.qp.cfg.budget_s, cu.stage_code(ref0.stage), 0.0)
         if self.sensing:
-            sensing = self._pack_sensing()
+            sensing = self._pack_sensing(bound)
             if sensing is None:
                 return 0
         else:
@@ -284,32 +289,52 @@ class FlightKernel:
                                             self.geo, kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
                                             self.pid_i, sl, self.sv, int(disarmed))
         self.last_reason = reason
+        self.exits[reason] += 1
         if kind == KIND_MPC and sl[6] > 0:
             self.ctrl.stretch_solved(self.sv[:int(sl[6])])
         if reason == EXIT_MPC or sensed:
             self._stop_k = k
         if k == k0:
+            self.stalls += 1
             return 0
         self._commit(el, k, ns, ps, bw, bm, in_mission, reason, sensed)
         self.stretches += 1
         self.steps += k - k0
         return k - k0
 
-    def _pack_sensing(self) -> tuple | None:
+    def _noise(self, bound: int) -> list:
+        """Each sensor's normals for a stretch of `bound` steps (its rows drawn ahead to cover it: one per
+        control step for the IMU, one per sample period for the others), their indices into self.nk."""
+        sim, sp = self.sim, self.sp
+        suite = sim.sensors
+        steps_s = bound * sim.dt_s
+        need = bound // sim.ctrl_div + 2
+        out = []
+        for j, (m, period) in enumerate(((suite.imu, 0.0), (suite.gps, sp[SC.P_GPS_PERIOD]),
+                                         (suite.baro, sp[SC.P_BARO_PERIOD]), (suite.mag, sp[SC.P_MAG_PERIOD]))):
+            n = need if period <= 0.0 else min(need, int(steps_s / period) + 2)
+            out.append(m.noise.rows(n))
+            self.nk[j] = m.noise.k
+        return out
+
+    def _pack_sensing(self, bound: int) -> tuple | None:
         """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
         suite, est = self.sim.sensors, self.sim.estimator
         s = self._synced
         if s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
                 and suite._t_prev == s[1]:
-            return s[2]
+            noise = self._noise(bound)
+            if all(a is b for a, b in zip(noise, s[2][5:9], strict=True)):
+                return s[2]
+            self._args = s[2][:5] + tuple(noise) + s[2][9:]
+            return self._args
         if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
             return None
+        noise = self._noise(bound)
         EC.pack_state(est, self.es)
         ep = self.ep
         ep[EC.P_DECL] = est.declination_rad or 0.0
         ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
-        noise = [m.noise.arr if m.noise.arr is not None else z
-                 for m, z in zip((suite.imu, suite.gps, suite.baro, suite.mag), self._no_noise, strict=True)]
         self._args = self._sensing_arrays(*noise, est.x, est.P, est._hist)
         return self._args
 
@@ -334,7 +359,7 @@ class FlightKernel:
         quad.stepped(float(self.clock[0]))
         C.set_pid_state(self.pid, ps)
         if self.mpc:
-            self.ctrl.stretch_done()
+            self.ctrl.stretch_done(still_reset=ck[26] != 0.0)
         sim.battery.set_state(bw[:7].tolist())
         ap.battery.set_state(bm[:7].tolist())
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left

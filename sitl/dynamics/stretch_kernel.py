@@ -27,12 +27,12 @@ NS = 108  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16
 # quat 72-75, euler 76-78; IMU t 79, gyro 80-82, accel 83-85; GPS t 86, lat lon alt 87-89, vel 90-92, eph 93,
 # epv 94, satellites 95, fix 96; baro t 97, pressure 98, temperature 99; mag t 100, field 101-103
 RD_N = 21  # reading: pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15, accel 16-18, on_ground 19, t 20
-CK_N = 26  # checks: element end 0, fault time or data-link deadline 1, fd armed 2, fd roll on 3, roll limit 4,
+CK_N = 27  # checks: element end 0, fault time or data-link deadline 1, fd armed 2, fd roll on 3, roll limit 4,
 # fd pitch on 5, pitch limit 6, battery level 7, fence exit 8, next fence check 9, fence period 10, airborne seen 11,
 # last control time 12, samples wanted 13, landed 14, land-detector ground time 15 (NaN: none), navigator
 # touchdown timer running 16, its start 17 (NaN: none), navigator landed 18, LAND_CONFIRM_S 19,
 # LANDED_CONFIRM_S 20, touchdown time pending 21, landed since 22 (NaN: none), idle on the ground 23,
-# COM_DISARM_LAND 24, idle rotor speed 25
+# COM_DISARM_LAND 24, idle rotor speed 25, pid-mpc as reset() left it (AdaptivePidMpc.at_reset) 26
 (EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
  EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
 SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
@@ -136,7 +136,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
     give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_restore) for the
-    reference to take whole; at a step that stops after the reading (an MPC solve due, a check that may act)
+    reference to take whole; at a step that stops after the reading (the solve record full, a check that may act)
     the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
     where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
@@ -157,8 +157,8 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 break
             if sensing:
                 tc = clock[0]
-                if SC.sense_blocked(sp, ss, nk, gq, tc):
-                    reason = EXIT_NOISE  # a new block of normals (or a ring slot): the reference's step
+                if SC.sense_blocked(sp, ss, nk, gq, tc, n_imu, n_gps, n_baro, n_mag):
+                    reason = EXIT_NOISE  # more normals than drawn ahead (or a ring slot): the reference's step
                     break
                 _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
                 sensed = k
@@ -215,8 +215,10 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             idle = not disarmed and landed and ref[2] <= rd[2] + 0.02 and ref[5] <= 0.0
             solve = kind == KIND_MPC and not disarmed and not idle and not grounded and \
                 mem[mc.SINCE] + 1.0 >= mcfg[mc.C_DIV]
-            if kind == KIND_MPC and (idle or (solve and sl[6] >= SV_N)):
-                reason = EXIT_MPC  # a controller reset, or the stretch's solve record full: AdaptivePidMpc's step
+            if kind == KIND_MPC and ((idle and ck[26] == 0.0) or (solve and sl[6] >= SV_N)):
+                # a controller reset to run (idle on the ground, the controller not as reset() left it), or the
+                # stretch's solve record full: AdaptivePidMpc's step
+                reason = EXIT_MPC
                 break
             if fence_due:
                 ck[9] = t + ck[10]
@@ -258,6 +260,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 for i in range(3):
                     ctl[21 + i] = mem[mc.D_HAT + i]
                 ck[23] = 0.0
+                ck[26] = 0.0
             else:
                 C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
                 ck[23] = 0.0

@@ -4,9 +4,10 @@ with no fault active, the models of sitl/sensors/models.py in their arithmetic o
 GPS `GpsModel.measure` / `deliver`, barometer `BaroModel.sample` with sitl/sensors/atmosphere.py, magnetometer
 `MagModel.sample`), so the samples are the reference's bit for bit.
 
-Noise: each model's `_Normals` block (BLOCK rows of unit normals from one numpy call) is read row by row from
-its array (`_Normals.arr`) with its index; when a draw would need a new block, `sense_blocked` says so before
-anything moves and the kernel hands that step to the reference, which refills the block with the same call.
+Noise: each model's `_Normals` rows (its block in use and blocks drawn ahead, `_Normals.rows`: BLOCK rows of
+unit normals per numpy call, the same numbers as drawn on demand) are read row by row with its index; when a
+draw would need more rows than the arrays hold, `sense_blocked` says so before anything moves and the kernel
+hands that step to the reference, which draws the next block with the same call.
 Whatever depends on parameters only (rates, Gauss-Markov coefficients, eph / epv, 4 w_max^2) is computed once
 in Python by `pack_params` with the reference's expressions (FlightKernel repacks after any parameter set).
 
@@ -26,7 +27,6 @@ from autopilot.control import compiled as C
 from autopilot.estimation.ekf_compiled import GOT_BARO, GOT_GPS, GOT_MAG, M_BARO, M_GPS, M_MAG, M_N
 from autopilot.estimation.measurements import BaroSample, GpsSample, ImuSample, MagSample
 from sitl.sensors import atmosphere
-from sitl.sensors.models import BLOCK
 
 # sp: IMU 0-7, GPS 8-20, baro 21-24, mag 25-29, atmosphere 30-34
 P_GB, P_AB, P_GN, P_AN, P_VIB, P_GRW, P_ARW, P_W4 = range(8)
@@ -117,7 +117,8 @@ def unpack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np
         for i in range(count):
             pend.append(fix_of(gq[(head + i) % RING_N].tolist()))
     for j, m in enumerate((imu, gps, baro, mag)):
-        m.noise.k = int(nk[j])
+        m.noise.consumed(int(nk[j]))
+        nk[j] = m.noise.k  # (relative to the block in use now)
     L = last.tolist()
     lv = suite.last
     li = ImuSample(L[0], L[1], (L[2], L[3], L[4]), (L[5], L[6], L[7]))
@@ -132,15 +133,16 @@ def unpack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np
 
 
 @njit(cache=True)
-def sense_blocked(sp, ss, nk, gq, t):
-    """Whether `sense_step` at t would need a new block of normals (or a ring slot): checked before it runs."""
-    if nk[0] >= BLOCK:
+def sense_blocked(sp, ss, nk, gq, t, n_imu, n_gps, n_baro, n_mag):
+    """Whether `sense_step` at t would need more normals than its arrays hold (or a ring slot): checked before
+    it runs."""
+    if nk[0] >= n_imu.shape[0]:
         return True
-    if t >= ss[S_GPS_NEXT] - 1e-9 and (nk[1] >= BLOCK or ss[S_COUNT] >= RING_N):
+    if t >= ss[S_GPS_NEXT] - 1e-9 and (nk[1] >= n_gps.shape[0] or ss[S_COUNT] >= RING_N):
         return True
-    if t >= ss[S_BARO_NEXT] - 1e-9 and nk[2] >= BLOCK:
+    if t >= ss[S_BARO_NEXT] - 1e-9 and nk[2] >= n_baro.shape[0]:
         return True
-    return t >= ss[S_MAG_NEXT] - 1e-9 and nk[3] >= BLOCK
+    return t >= ss[S_MAG_NEXT] - 1e-9 and nk[3] >= n_mag.shape[0]
 
 
 @njit(cache=True)

@@ -27,24 +27,61 @@ BLOCK = 1024
 
 
 class _Normals:
-    """Unit normal draws, `n` at a time, from a block refilled as needed (one numpy call per BLOCK samples)."""
+    """Unit normal draws, `n` at a time, from a block refilled as needed (one numpy call per BLOCK samples).
 
-    __slots__ = ("rng", "n", "arr", "block", "k")
+    Blocks may be drawn ahead (`rows`, for the compiled sensors of a stretch): the model's generator serves
+    nothing else once the model is built, so a block drawn early holds the numbers it would have held when
+    drawn on demand, and the draws are the same, in the same order, either way."""
+
+    __slots__ = ("rng", "n", "arr", "block", "k", "ahead", "_rows")
 
     def __init__(self, rng: np.random.Generator, n: int) -> None:
         self.rng, self.n = rng, n
-        self.arr: np.ndarray | None = None  # the block as drawn (the compiled sensors read its rows, k on)
-        self.block: list = []
+        self.arr: np.ndarray | None = None  # the block in use (the compiled sensors read its rows, k on)
+        self.block: list | None = None  # arr as lists (made at the first draw from it)
         self.k = BLOCK
+        self.ahead: list[np.ndarray] = []  # the blocks after arr, drawn ahead of need, in order
+        self._rows: tuple | None = None  # (arr, len(ahead), their rows as one array)
+
+    def _next(self) -> None:
+        self.arr = self.ahead.pop(0) if self.ahead else self.rng.standard_normal((BLOCK, self.n))
+        self.block = None
+        self.k = 0
 
     def draw(self) -> list[float]:
         if self.k >= BLOCK:
-            self.arr = self.rng.standard_normal((BLOCK, self.n))
+            self._next()
+        if self.block is None:
             self.block = self.arr.tolist()
-            self.k = 0
         row = self.block[self.k]
         self.k += 1
         return row
+
+    def rows(self, need: int) -> np.ndarray:
+        """The block in use and those drawn ahead as one (m, n) array whose row k is the next draw, with at
+        least `need` rows from k on (more blocks drawn ahead as needed)."""
+        if self.k >= BLOCK:
+            self._next()
+        while BLOCK * (1 + len(self.ahead)) - self.k < need:
+            self.ahead.append(self.rng.standard_normal((BLOCK, self.n)))
+        c = self._rows
+        if c is None or c[0] is not self.arr or c[1] != len(self.ahead):
+            rows = np.concatenate([self.arr, *self.ahead]) if self.ahead else self.arr
+            c = self._rows = (self.arr, len(self.ahead), rows)
+        return c[2]
+
+    def consumed(self, k_rows: int) -> None:
+        """The draws taken from `rows()` up to row k_rows (the next draw is row k_rows): as many draws taken
+        one at a time would leave the blocks."""
+        b = k_rows // BLOCK
+        if b == 0:
+            self.k = k_rows
+            return
+        if b > len(self.ahead):  # every row taken (k_rows == all of them): the next draw needs a new block
+            self.arr, self.ahead, self.k = (self.ahead[-1] if self.ahead else self.arr), [], BLOCK
+        else:
+            self.arr, self.ahead, self.k = self.ahead[b - 1], self.ahead[b:], k_rows - b * BLOCK
+        self.block = None
 
 
 def rotate_to_body(q: Quat, v: Vec3) -> Vec3:

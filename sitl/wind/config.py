@@ -11,6 +11,8 @@ seed gives the same wind bit for bit and components do not share random streams.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import sys
 from collections.abc import Callable
@@ -333,6 +335,12 @@ def builtin_text(name: str) -> str:
     return resources.files("sitl.wind.scenarios").joinpath(f"{name}.toml").read_text(encoding="utf-8")
 
 
+@functools.cache
+def _builtin_data(name: str) -> dict:
+    """A built-in scenario's parsed TOML, read once per process (a campaign builds its wind per flight)."""
+    return parse_toml_text(builtin_text(name), name)
+
+
 def load_wind(spec: str, seed: int) -> Scenario:
     """A wind model from a built-in scenario name (BUILTIN_SCENARIOS) or a path to a scenario .toml file.
 
@@ -341,7 +349,7 @@ def load_wind(spec: str, seed: int) -> Scenario:
     """
     spec = str(spec)
     if spec in BUILTIN_SCENARIOS:
-        return scenario_from_dict(parse_toml_text(builtin_text(spec), spec), seed, spec, default_name=spec)
+        return scenario_from_dict(copy.deepcopy(_builtin_data(spec)), seed, spec, default_name=spec)
     path = Path(spec)
     if not path.is_file():
         raise WindConfigError(f"{spec}: no such built-in scenario or file (built-ins: "

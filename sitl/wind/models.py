@@ -383,19 +383,21 @@ class RandomSinusoid(Component):
         return (v0, v1, v2)
 
     def _series(self, tau, duration):
+        from sitl.wind.series_compiled import sinusoid_series
+
+        if len(tau) == 0:
+            return np.zeros((0, 3))
         while self._starts[-1] <= tau.max():
             self._extend()
         if self._arrays[0] != len(self._starts):
-            self._arrays = (len(self._starts), np.array(self._starts), np.array(self._omegas), np.array(self._amps))
-        _, starts, omegas, amps = self._arrays
-        i = np.searchsorted(starts, tau, side="right") - 1
-        s = np.sin(omegas[i] * (tau - starts[i]))
-        v = np.array(self.mean) + amps[i] * s[:, None]
-        if self.clip is not None:
-            lo, hi = np.array([c[0] for c in self.clip]), np.array([c[1] for c in self.clip])
-            v = np.where(v < lo, lo, np.where(v > hi, hi, v))
-        self._i = int(i[-1])
-        return v
+            clip = self.clip or ((0.0, 0.0),) * 3
+            self._arrays = (len(self._starts), np.array(self._starts), np.array(self._omegas), np.array(self._amps),
+                            np.array(self.mean), np.array([c[0] for c in clip]), np.array([c[1] for c in clip]))
+        _, starts, omegas, amps, mean, lo, hi = self._arrays
+        out = np.empty((len(tau), 3))
+        self._i = sinusoid_series(np.ascontiguousarray(tau, dtype=np.float64), starts, omegas, amps, mean, lo, hi,
+                                  self.clip is not None, self._i, out)
+        return out
 
 
 class Scenario:
