@@ -266,12 +266,29 @@ class SampleCollector:
         return FlightSeries.concat([FlightSeries.from_records(p) if isinstance(p, list) else p.series()
                                     for p in self._parts])
 
-    def record_lists(self) -> list:
-        """What the estimation error reads of each sample that carries an estimate: the FlightSample objects, and
-        for the compiled core's blocks with realistic sensing their rows as the same fields (`estimate_records`,
-        no objects built; its blocks with ideal sensing carry none)."""
-        return [s for p in self._parts if isinstance(p, list) or p.sensing
-                for s in (p if isinstance(p, list) else p.estimate_records())]
+    def estimate_arrays(self) -> tuple | None:
+        """What the estimation error reads (estimation_metrics.estimate_arrays' layout: truth and estimate of
+        position and attitude in the metrics window): from the FlightSample objects, and from the compiled
+        core's blocks with realistic sensing their columns (no objects built); None when no sample carries an
+        estimate (ideal sensing)."""
+        from autopilot.mission.estimation_metrics import estimate_arrays
+
+        parts, seen = [], False
+        for p in self._parts:
+            if isinstance(p, list):
+                if any(s.est_pos_m is not None for s in p):
+                    seen = True
+                    parts.append(estimate_arrays(p))
+            elif p.sensing:
+                seen = True
+                if p.in_mission:
+                    r = p.rows
+                    parts.append((r[:, 1:4], r[:, 7:11], r[:, 66:69], r[:, 72:76]))
+        if not seen:
+            return None
+        if not parts:
+            return estimate_arrays([])
+        return tuple(np.concatenate([q[i] for q in parts]) for i in range(4))
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))
@@ -346,7 +363,7 @@ def run_metrics(sim: Simulation, collector: SampleCollector, wall_s: float, miss
             "seed": sim.cfg.seed, "wall_time_s": wall_s, "mpc": mpc_stats(sim)}
     from autopilot.mission.estimation_metrics import add_estimation_error
 
-    return add_estimation_error(compute_metrics(collector.series(), meta), collector.record_lists())
+    return add_estimation_error(compute_metrics(collector.series(), meta), arrays=collector.estimate_arrays())
 
 
 def mpc_stats(sim: Simulation) -> dict | None:

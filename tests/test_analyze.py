@@ -247,3 +247,26 @@ def test_ground_side_does_not_import_sitl():
             "bad = [m for m in sys.modules if m == 'sitl' or m.startswith('sitl.')]; "
             "sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code], cwd=REPO, timeout=60).returncode == 0
+
+
+def test_segments_are_the_runs_of_one_stage_among_the_window_indices():
+    """metrics.segments (arrays) against the definition, a run at a time: random stages, windows with gaps."""
+    from types import SimpleNamespace
+
+    from autopilot.mission.metrics import segments
+
+    def by_definition(stage, idx):
+        out = []
+        for i in idx:
+            if out and out[-1][0] == stage[i] and out[-1][2] == i:
+                out[-1] = (stage[i], out[-1][1], i + 1)
+            else:
+                out.append((stage[i], int(i), int(i) + 1))
+        return out
+
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        n = int(rng.integers(0, 60))
+        stage = [str(x) for x in rng.choice(["takeoff", "cruise", "landing"], n, p=[0.1, 0.8, 0.1])]
+        idx = np.nonzero(rng.random(n) < 0.8)[0]
+        assert segments(SimpleNamespace(stage=stage), idx) == by_definition(stage, idx)

@@ -99,14 +99,14 @@ def _stats(d: np.ndarray) -> dict:
 
 def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
     """(stage, first index, index after the last) for the runs of one stage among window indices."""
-    out: list[tuple[str, int, int]] = []
-    for i in idx:
-        name = s.stage[i]
-        if out and out[-1][0] == name and out[-1][2] == i:
-            out[-1] = (name, out[-1][1], i + 1)
-        else:
-            out.append((name, int(i), int(i) + 1))
-    return out
+    if len(idx) == 0:
+        return []
+    names = np.asarray(s.stage, dtype=object)[idx]
+    # a run ends where the stage changes or the window skips an index
+    cut = np.nonzero((names[1:] != names[:-1]) | (np.diff(idx) != 1))[0] + 1
+    first = [0, *cut.tolist()]
+    last = [*cut.tolist(), len(idx)]
+    return [(str(names[a]), int(idx[a]), int(idx[b - 1]) + 1) for a, b in zip(first, last, strict=True)]
 
 
 def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level: float | None) -> float | None:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 N_STATE, N_AUX, N_PARAM = 17, 11, 20
@@ -24,8 +23,9 @@ EULER, RK4 = 0, 1
 
 
 @njit(cache=True)
-def _deriv(p, vx_, vy_, vz_, qw, qx, qy, qz, wx, wy, wz, u0, u1, u2, u3, omega_r, windx, windy, windz, out):
-    """eq. 2-5: out[0:3] acceleration, [3:7] quaternion rate, [7:10] body angular acceleration, [10:13] Phi."""
+def _deriv(p, vx_, vy_, vz_, qw, qx, qy, qz, wx, wy, wz, u0, u1, u2, u3, omega_r, windx, windy, windz):
+    """eq. 2-5: a 13-tuple, [0:3] acceleration, [3:7] quaternion rate, [7:10] body angular acceleration,
+    [10:13] Phi (a tuple, not an array: no allocation per step)."""
     r13 = 2.0 * (qx * qz + qw * qy)
     r23 = 2.0 * (qy * qz - qw * qx)
     r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
@@ -35,21 +35,19 @@ def _deriv(p, vx_, vy_, vz_, qw, qx, qy, qz, wx, wy, wz, u0, u1, u2, u3, omega_r
     fz = p[10] * vz * abs(vz)
     inv_m = 1.0 / p[0]
     a_t = u0 * inv_m
-    out[0] = a_t * r13 - fx * inv_m
-    out[1] = a_t * r23 - fy * inv_m
-    out[2] = a_t * r33 - p[14] - fz * inv_m
     ixx, iyy, izz = p[4], p[5], p[6]
     jr_or = p[7] * omega_r
-    out[7] = (u1 + wy * wz * (iyy - izz) - jr_or * wy) / ixx
-    out[8] = (u2 + wx * wz * (izz - ixx) + jr_or * wx) / iyy
-    out[9] = (u3 + wx * wy * (ixx - iyy)) / izz
-    out[3] = 0.5 * (-qx * wx - qy * wy - qz * wz)
-    out[4] = 0.5 * (qw * wx + qy * wz - qz * wy)
-    out[5] = 0.5 * (qw * wy + qz * wx - qx * wz)
-    out[6] = 0.5 * (qw * wz + qx * wy - qy * wx)
-    out[10] = fx
-    out[11] = fy
-    out[12] = fz
+    return (a_t * r13 - fx * inv_m,
+            a_t * r23 - fy * inv_m,
+            a_t * r33 - p[14] - fz * inv_m,
+            0.5 * (-qx * wx - qy * wy - qz * wz),
+            0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy + qz * wx - qx * wz),
+            0.5 * (qw * wz + qx * wy - qy * wx),
+            (u1 + wy * wz * (iyy - izz) - jr_or * wy) / ixx,
+            (u2 + wx * wz * (izz - ixx) + jr_or * wx) / iyy,
+            (u3 + wx * wy * (ixx - iyy)) / izz,
+            fx, fy, fz)
 
 
 @njit(cache=True)
@@ -88,9 +86,8 @@ def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
         a[10] = 0.0
     px, py, pz, vx, vy, vz = s[0], s[1], s[2], s[3], s[4], s[5]
     qw, qx, qy, qz, ox, oy, oz = s[6], s[7], s[8], s[9], s[10], s[11], s[12]
-    d = np.empty(13)
     if integrator == EULER:
-        _deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, windx, windy, windz, d)
+        d = _deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, windx, windy, windz)
         accx, accy, accz = d[0], d[1], d[2]
         fx, fy, fz = d[10], d[11], d[12]
         px, py, pz = px + dt * vx, py + dt * vy, pz + dt * vz
@@ -99,21 +96,17 @@ def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
         ox, oy, oz = ox + dt * d[7], oy + dt * d[8], oz + dt * d[9]
     else:
         h = dt
-        k1 = np.empty(13)
-        k2 = np.empty(13)
-        k3 = np.empty(13)
-        k4 = np.empty(13)
-        _deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, windx, windy, windz, k1)
+        k1 = _deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, windx, windy, windz)
         h2 = h / 2
         v2x, v2y, v2z = vx + h2 * k1[0], vy + h2 * k1[1], vz + h2 * k1[2]
-        _deriv(p, v2x, v2y, v2z, qw + h2 * k1[3], qx + h2 * k1[4], qy + h2 * k1[5], qz + h2 * k1[6],
-               ox + h2 * k1[7], oy + h2 * k1[8], oz + h2 * k1[9], u0, u1, u2, u3, omega_r, windx, windy, windz, k2)
+        k2 = _deriv(p, v2x, v2y, v2z, qw + h2 * k1[3], qx + h2 * k1[4], qy + h2 * k1[5], qz + h2 * k1[6],
+                    ox + h2 * k1[7], oy + h2 * k1[8], oz + h2 * k1[9], u0, u1, u2, u3, omega_r, windx, windy, windz)
         v3x, v3y, v3z = vx + h2 * k2[0], vy + h2 * k2[1], vz + h2 * k2[2]
-        _deriv(p, v3x, v3y, v3z, qw + h2 * k2[3], qx + h2 * k2[4], qy + h2 * k2[5], qz + h2 * k2[6],
-               ox + h2 * k2[7], oy + h2 * k2[8], oz + h2 * k2[9], u0, u1, u2, u3, omega_r, windx, windy, windz, k3)
+        k3 = _deriv(p, v3x, v3y, v3z, qw + h2 * k2[3], qx + h2 * k2[4], qy + h2 * k2[5], qz + h2 * k2[6],
+                    ox + h2 * k2[7], oy + h2 * k2[8], oz + h2 * k2[9], u0, u1, u2, u3, omega_r, windx, windy, windz)
         v4x, v4y, v4z = vx + h * k3[0], vy + h * k3[1], vz + h * k3[2]
-        _deriv(p, v4x, v4y, v4z, qw + h * k3[3], qx + h * k3[4], qy + h * k3[5], qz + h * k3[6],
-               ox + h * k3[7], oy + h * k3[8], oz + h * k3[9], u0, u1, u2, u3, omega_r, windx, windy, windz, k4)
+        k4 = _deriv(p, v4x, v4y, v4z, qw + h * k3[3], qx + h * k3[4], qy + h * k3[5], qz + h * k3[6],
+                    ox + h * k3[7], oy + h * k3[8], oz + h * k3[9], u0, u1, u2, u3, omega_r, windx, windy, windz)
         c = h / 6.0
         px = px + c * (vx + 2 * v2x + 2 * v3x + v4x)
         py = py + c * (vy + 2 * v2y + 2 * v3y + v4y)

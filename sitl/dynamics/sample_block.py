@@ -63,16 +63,6 @@ class SampleBlock:
             _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
             _z(c[45], c[46], c[47], c[48]), rep(self.armed), rep(self.mode), rep(self.in_mission), internals, *sensing))
 
-    def estimate_records(self) -> list[dict]:
-        """The fields autopilot/mission/estimation_metrics.py reads (truth and estimate of position and attitude,
-        in_mission) as dicts, the same numbers as records() carries (realistic sensing only)."""
-        c = self.rows.T.tolist()
-        rep = itertools.repeat
-        keys = ("pos_m", "quat", "est_pos_m", "est_quat", "in_mission")
-        return [dict(zip(keys, v, strict=True)) for v in _z(
-            _z(c[1], c[2], c[3]), _z(c[7], c[8], c[9], c[10]), _z(c[66], c[67], c[68]),
-            _z(c[72], c[73], c[74], c[75]), rep(self.in_mission, len(self.rows)))]
-
     def series(self):
         from autopilot.mission.metrics import FlightSeries
 

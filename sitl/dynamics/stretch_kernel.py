@@ -85,31 +85,55 @@ def _read(s, a, clock, rd):
 
 
 @njit(cache=True)
+def _copy_into(dst, o, src):
+    for i in range(src.shape[0]):
+        dst[o + i] = src[i]
+    return o + src.shape[0]
+
+
+@njit(cache=True)
+def _copy_from(src, o, dst):
+    for i in range(dst.shape[0]):
+        dst[i] = src[o + i]
+    return o + dst.shape[0]
+
+
+@njit(cache=True)
 def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    """The state one control step's sensing and estimation can change (the history row it may write next)."""
-    o = 0
-    for v in (ss, last, es, x, rd, hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]):
-        for i in range(len(v)):
-            snap[o + i] = v[i]
-        o += len(v)
+    """The state one control step's sensing and estimation can change (the history row it may write next).
+    (Array by array, element by element: no tuple of arrays or row views, which numba reference-counts.)"""
+    o = _copy_into(snap, 0, ss)
+    o = _copy_into(snap, o, last)
+    o = _copy_into(snap, o, es)
+    o = _copy_into(snap, o, x)
+    o = _copy_into(snap, o, rd)
+    r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
+    for i in range(hist.shape[1]):
+        snap[o + i] = hist[r, i]
     for i in range(4):
         snap_nk[i] = nk[i]
-    snap_p[:, :] = P
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            snap_p[i, j] = P[i, j]
 
 
 @njit(cache=True)
 def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    o = 0
-    for v in (ss, last, es, x, rd):
-        for i in range(len(v)):
-            v[i] = snap[o + i]
-        o += len(v)
-    row = hist[(int(es[EC.S_HI]) + 1) % EC.HIST_N]
-    for i in range(6):
-        row[i] = snap[o + i]
+    o = _copy_from(snap, 0, ss)
+    o = _copy_from(snap, o, last)
+    o = _copy_from(snap, o, es)
+    o = _copy_from(snap, o, x)
+    o = _copy_from(snap, o, rd)
+    r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
+    for i in range(hist.shape[1]):
+        hist[r, i] = snap[o + i]
     for i in range(4):
         nk[i] = snap_nk[i]
-    P[:, :] = snap_p
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = snap_p[i, j]
 
 
 @njit(cache=True)
@@ -146,9 +170,13 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     sensed = -1
     reason = EXIT_WINDOW
     want = ck[13] != 0.0
+    # the next control and sample steps (k % ctrl_div == 0, k % sample_div == 0) counted, not divided for
+    next_ctrl = k0 + (ctrl_div - k0 % ctrl_div) % ctrl_div
+    next_sample = k0 + (sample_div - k0 % sample_div) % sample_div
     while k < k_end:
         t = k * dt
-        if k % ctrl_div == 0:
+        if k == next_ctrl:
+            next_ctrl += ctrl_div
             if t >= ck[0]:
                 reason = EXIT_ELEMENT
                 break
@@ -265,7 +293,8 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
                 ck[23] = 0.0
             ck[12] = t
-        if k % sample_div == 0:
+        if k == next_sample:
+            next_sample += sample_div
             battery_update(bw, t, s[13], s[14], s[15], s[16])
             C.monitor_update(bm, t, bw[4], bw[2])
             if want:

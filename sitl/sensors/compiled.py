@@ -152,11 +152,11 @@ def sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, geo, s, a, t):
     dt = t - ss[S_TPREV]
     ss[S_TPREV] = t
     frac2 = (s[13] * s[13] + s[14] * s[14] + s[15] * s[15] + s[16] * s[16]) / sp[P_W4]
-    _imu(sp, ss, n_imu[nk[0]], t, dt if dt > 0 else 1e-3, s[10], s[11], s[12], a[3], a[4], a[5], frac2, last)
+    _imu(sp, ss, n_imu, nk[0], t, dt if dt > 0 else 1e-3, s[10], s[11], s[12], a[3], a[4], a[5], frac2, last)
     nk[0] += 1
     got = 0
     if t >= ss[S_GPS_NEXT] - 1e-9:
-        _gps_measure(sp, ss, gq, n_gps[nk[1]], geo, t, s)
+        _gps_measure(sp, ss, gq, n_gps, nk[1], geo, t, s)
         nk[1] += 1
     head, count = int(ss[S_HEAD]), int(ss[S_COUNT])
     if count > 0 and gq[head, 0] <= t + 1e-9:  # GpsModel.deliver: the latest fix due
@@ -168,24 +168,24 @@ def sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, geo, s, a, t):
         ss[S_HEAD], ss[S_COUNT] = head, count
         got |= GOT_GPS
     if t >= ss[S_BARO_NEXT] - 1e-9:
-        _baro(sp, ss, n_baro[nk[2]], t, s[2], last)
+        _baro(sp, ss, n_baro, nk[2], t, s[2], last)
         nk[2] += 1
         got |= GOT_BARO
     if t >= ss[S_MAG_NEXT] - 1e-9:
         ss[S_MAG_NEXT] = t + sp[P_MAG_PERIOD]
-        n = n_mag[nk[3]]
+        j = nk[3]
         nk[3] += 1
         sm = sp[P_MAG_NOISE]
         bx, by, bz = rotate_to_body(s[6], s[7], s[8], s[9], sp[P_FIELD], sp[P_FIELD + 1], sp[P_FIELD + 2])
-        last[M_MAG], last[M_MAG + 1], last[M_MAG + 2], last[M_MAG + 3] = t, bx + sm * n[0], by + sm * n[1], \
-            bz + sm * n[2]
+        last[M_MAG], last[M_MAG + 1], last[M_MAG + 2], last[M_MAG + 3] = t, bx + sm * n_mag[j, 0], \
+            by + sm * n_mag[j, 1], bz + sm * n_mag[j, 2]
         got |= GOT_MAG
     return got
 
 
 @njit(cache=True)
-def _imu(sp, ss, n, t, dt, ox, oy, oz, fx, fy, fz, frac2, last):
-    """ImuModel.sample."""
+def _imu(sp, ss, nz, j, t, dt, ox, oy, oz, fx, fy, fz, frac2, last):
+    """ImuModel.sample with the normals of row j of nz (indexed, not a row view: no reference counting)."""
     sg, sa = sp[P_GN], sp[P_AN]
     vib = sp[P_VIB] * frac2
     if vib > 0.0:
@@ -193,52 +193,52 @@ def _imu(sp, ss, n, t, dt, ox, oy, oz, fx, fy, fz, frac2, last):
     sq = math.sqrt(dt)
     rg, ra = sp[P_GRW] * sq, sp[P_ARW] * sq
     for i in range(3):
-        ss[S_GW + i] += rg * n[6 + i]
-        ss[S_AW + i] += ra * n[9 + i]
+        ss[S_GW + i] += rg * nz[j, 6 + i]
+        ss[S_AW + i] += ra * nz[j, 9 + i]
     b, ab = sp[P_GB], sp[P_AB]
     last[0], last[1] = t, dt
     om, f = (ox, oy, oz), (fx, fy, fz)
     for i in range(3):
         bg = b * ss[S_GU + i] + ss[S_GW + i]
         ba = ab * ss[S_AU + i] + ss[S_AW + i]
-        last[2 + i] = om[i] + bg + sg * n[i]
-        last[5 + i] = f[i] + ba + sa * n[3 + i]
+        last[2 + i] = om[i] + bg + sg * nz[j, i]
+        last[5 + i] = f[i] + ba + sa * nz[j, 3 + i]
 
 
 @njit(cache=True)
-def _gps_measure(sp, ss, gq, n, geo, t, s):
-    """GpsModel.measure: a fix of the truth at t, queued for delivery SIM_GPS_DELAY_S later."""
+def _gps_measure(sp, ss, gq, nz, j, geo, t, s):
+    """GpsModel.measure: a fix of the truth at t, queued for delivery SIM_GPS_DELAY_S later (normals: row j)."""
     ss[S_GPS_NEXT] = t + sp[P_GPS_PERIOD]
     a, b = sp[P_GPS_A], sp[P_GPS_B]
     sh, sv, sw = sp[P_SH], sp[P_SV], sp[P_SW]
-    e0 = a * ss[S_ERR] + b * sh * n[0]
-    e1 = a * ss[S_ERR + 1] + b * sh * n[1]
-    e2 = a * ss[S_ERR + 2] + b * sv * n[2]
+    e0 = a * ss[S_ERR] + b * sh * nz[j, 0]
+    e1 = a * ss[S_ERR + 1] + b * sh * nz[j, 1]
+    e2 = a * ss[S_ERR + 2] + b * sv * nz[j, 2]
     ss[S_ERR], ss[S_ERR + 1], ss[S_ERR + 2] = e0, e1, e2
-    x = s[0] + e0 + sw * n[3]
-    y = s[1] + e1 + sw * n[4]
-    z = s[2] + e2 + 1.5 * sw * n[5]
+    x = s[0] + e0 + sw * nz[j, 3]
+    y = s[1] + e1 + sw * nz[j, 4]
+    z = s[2] + e2 + 1.5 * sw * nz[j, 5]
     svel = sp[P_SVEL]
     r = gq[int(ss[S_HEAD] + ss[S_COUNT]) % RING_N]
     r[0] = t + sp[P_DELAY]
     C.to_geodetic(geo, geo[16], x, y, z, r, 1)
-    r[4], r[5], r[6] = s[3] + svel * n[6], s[4] + svel * n[7], s[5] + svel * n[8]
+    r[4], r[5], r[6] = s[3] + svel * nz[j, 6], s[4] + svel * nz[j, 7], s[5] + svel * nz[j, 8]
     for i in range(5):
         r[7 + i] = sp[P_EPH + i]
     ss[S_COUNT] += 1.0
 
 
 @njit(cache=True)
-def _baro(sp, ss, n, t, z, last):
+def _baro(sp, ss, nz, j, t, z, last):
     """BaroModel.sample with atmosphere.pressure_pa / temperature_k at the true altitude AMSL."""
     ss[S_BARO_NEXT] = t + sp[P_BARO_PERIOD]
     dt = t - ss[S_BARO_LAST]
     dt = dt if dt > 0.0 else 0.0  # max(0.0, dt)
     ss[S_BARO_LAST] = t
-    ss[S_DRIFT] += sp[P_DRIFT] * math.sqrt(dt) * n[1]
+    ss[S_DRIFT] += sp[P_DRIFT] * math.sqrt(dt) * nz[j, 1]
     alt = sp[P_HOME_ALT] + z
     temp = sp[P_T0] - sp[P_LAPSE] * alt
-    pres = sp[P_P0] * math.pow(temp / sp[P_T0], sp[P_EXP]) + sp[P_BARO_NOISE] * n[0] + ss[S_DRIFT]
+    pres = sp[P_P0] * math.pow(temp / sp[P_T0], sp[P_EXP]) + sp[P_BARO_NOISE] * nz[j, 0] + ss[S_DRIFT]
     last[M_BARO], last[M_BARO + 1], last[M_BARO + 2] = t, pres, temp - sp[P_C0_K]
 
 
