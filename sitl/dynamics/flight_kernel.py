@@ -99,7 +99,7 @@ class FlightKernel:
 
     def __init__(self, sim) -> None:
         self.sim = sim
-        self.smp = np.zeros((MAX_STRETCH // max(sim.sample_div, 1) + 2, NS))
+        self.smp = np.zeros((2, NS))  # (the warm-up call and stretches with no sink: no row is written)
         self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(24)
         self.ck, self.clock, self.wind_last = np.zeros(CK_N), np.zeros(1), np.zeros(3)
         self.ps, self.bw, self.bm = np.zeros(C.PS_N), np.zeros(BW_N), np.zeros(C.BM_N)
@@ -283,9 +283,11 @@ class FlightKernel:
             sensing = self._sensing_arrays(*self._no_noise, *self._no_est)
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
+        # this stretch's sample rows: a fresh buffer the block keeps (no copy); the warm-up's when none is taken
+        smp = np.empty((bound // max(sim.sample_div, 1) + 2, NS)) if sim.sinks else self.smp
         k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
-                                            self.rd, self.ref, bw, bm, ck, winds, self.wind_last, self.smp,
+                                            self.rd, self.ref, bw, bm, ck, winds, self.wind_last, smp,
                                             self.geo, kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
                                             self.pid_i, sl, self.sv, int(disarmed))
         self.last_reason = reason
@@ -297,7 +299,7 @@ class FlightKernel:
         if k == k0:
             self.stalls += 1
             return 0
-        self._commit(el, k, ns, ps, bw, bm, in_mission, reason, sensed)
+        self._commit(el, k, ns, ps, bw, bm, in_mission, reason, sensed, smp)
         self.stretches += 1
         self.steps += k - k0
         return k - k0
@@ -354,7 +356,7 @@ class FlightKernel:
         o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
         return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N])
 
-    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed) -> None:
+    def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed, smp) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
         quad.stepped(float(self.clock[0]))
         C.set_pid_state(self.pid, ps)
@@ -382,7 +384,7 @@ class FlightKernel:
                 sim.rotor_cmd = out.rotor_cmd_radps
             else:
                 self._commit_armed(el, t_c, reading, c, g, since)
-        self._commit_world(k, ns, in_mission, reason)
+        self._commit_world(k, ns, in_mission, reason, smp)
 
     def _commit_armed(self, el, t_c: float, reading, c: list, g: float, since: float) -> None:
         """The autopilot's state after a stretch flown armed (its last control step at t_c)."""
@@ -399,7 +401,7 @@ class FlightKernel:
         sim.ref = ref
         sim.rotor_cmd = out.rotor_cmd_radps
 
-    def _commit_world(self, k: int, ns: int, in_mission: bool, reason: int) -> None:
+    def _commit_world(self, k: int, ns: int, in_mission: bool, reason: int, smp: np.ndarray) -> None:
         sim, quad, ck, dt = self.sim, self.sim.quad, self.ck, self.sim.dt_s
         sim.wind_mps = tuple(self.wind_last.tolist())
         if ck[11] != 0.0:
@@ -410,15 +412,16 @@ class FlightKernel:
                 and reason == EXIT_TOUCHDOWN:
             sim.touchdown_t = (k - 1) * dt + dt
         if ns:
-            self._samples(ns, in_mission)
+            self._samples(smp[:ns], in_mission)
 
-    def _samples(self, ns: int, in_mission: bool) -> None:
+    def _samples(self, rows: np.ndarray, in_mission: bool) -> None:
         """The stretch's sample rows to the sinks: a SampleBlock to those that take blocks, the reference's
         FlightSample objects to the others."""
         sim = self.sim
         ref = sim.ref
         armed = sim.autopilot.armed
-        block = SampleBlock(self.smp[:ns].copy(), ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
+        ns = len(rows)
+        block = SampleBlock(rows, ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
                             in_mission, self.ctrl.stretch_internals() if self.mpc and armed else None,
                             sim.estimator.flags() if self.sensing else None, armed)
         records = None

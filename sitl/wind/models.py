@@ -44,6 +44,8 @@ class Component:
         """velocity_mps at each of the times t_s (n,) for one reference stage: (n, 3), element for element the
         same arithmetic as the per-call path (position-free components only)."""
         mask, tau, duration = self.window.span_series(t_s, stage)
+        if len(t_s) and mask.all():  # the window open throughout: no masking (a fresh, writeable (n, 3) array)
+            return np.require(self._series(tau, duration), dtype=float, requirements=["C", "W", "O"])
         out = np.zeros((len(t_s), 3))
         if mask.any():
             out[mask] = self._series(tau[mask], duration)
