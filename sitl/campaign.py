@@ -28,6 +28,10 @@ BATCHES_PER_WORKER = 4  # default batch size: the pending flights over (workers 
 MAX_DEFAULT_BATCH = 16
 
 
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.gil.enabled": False,
+                 "distributed.admin.tick.interval": "500ms", "distributed.worker.memory.monitor-interval": "1s"}
+
+
 class EngineError(RuntimeError):
     """The engine cannot start (e.g. no scheduler at the address): one line."""
 
@@ -63,8 +67,11 @@ def _open_client(workers: int, scheduler: str | None):
         except (OSError, ValueError) as exc:  # TimeoutError is an OSError
             raise EngineError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__})") from None
         return client, None, lambda: sum(client.nthreads().values())
-    # a worker that dies fails its task at once (no silent re-runs of a batch); campaign.py retries it
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+    # a worker that dies fails its task at once (no silent re-runs of a batch); campaign.py retries it.
+    # The workers' own housekeeping off or slowed: the statistical profiler (a thread walking every stack each
+    # 10 ms), the GIL monitor and the 20 ms event-loop tick each take the GIL from the flight; the workers run
+    # one long task at a time and nobody reads their profiles (docs/scaling.md: campaigns)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS}):
         # no dashboard; the scheduler's own HTTP routes on a free loopback port, not on 8787
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None,

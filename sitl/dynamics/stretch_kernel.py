@@ -151,7 +151,7 @@ def _solved(mem, sl, sv, status, elapsed_s):
     sl[3] = mem[mc.ITERS]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # (no Python object inside: a worker's event loop runs beside it)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, qpd, ws, pid_i, sl,
