@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
+from autopilot.control import mixer as _mixer
 from autopilot.control.mixer import YAW_HEADROOM
 from autopilot.guidance.segments import Hold, Segment
 from autopilot.navigator import Touchdown
@@ -162,7 +164,7 @@ def _clamp(v, lim):
     return lim if v > lim else (-lim if v < -lim else v)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def quat_to_euler(qw, qx, qy, qz, out, o):
     """sitl.dynamics.quadrotor.quat_to_euler into out[o:o+3] (the reading's and the sample's Euler angles)."""
     out[o] = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
@@ -171,7 +173,7 @@ def quat_to_euler(qw, qx, qy, qz, out, o):
     out[o + 2] = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def to_geodetic(g, three, e, n, u, out, o):
     """LocalFrame.to_geodetic (g: LocalFrame.geodetic_params()) into out[o:o+3]: lat, lon (deg), alt AMSL."""
     x = g[0] + g[3] * e + g[4] * n + g[5] * u
@@ -203,7 +205,7 @@ def _quintic(el, o, tau, ref, r):
     ref[r + 6] = 2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def element_sample(el, t, two, ref):
     """Segment.sample / Hold.sample at t into ref: pos 0-2, vel 3-5, acc 6-8, yaw 9, yaw rate 10."""
     if el[0] == EL_HOLD:
@@ -303,7 +305,7 @@ def _min4(a, b, c, d):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mix(pp, u1, u2, u3, u4, f, out):
     """mixer.mix: rotor speed commands into out[0:4] and the U actually produced into out[4:8]; f: 4 scratch."""
     fmax = pp[P_FMAX]
@@ -357,7 +359,7 @@ def _short(asked, given, at_pos, at_neg, ps, o):
     ps[o + 1] = 1.0 if (at_neg != 0.0 or d < -tol) else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_update(pp, ps, rd, ref, dt, on_ground, f, out):
     """PidCascade.update for the reading rd (pos 0-2, vel 3-5, quat 6-9, euler 10-12, omega 13-15) and the
     reference ref (element_sample's layout). out: rotor commands 0-3, U 4-7, attitude setpoints 8-10, the
@@ -367,7 +369,7 @@ def pid_update(pp, ps, rd, ref, dt, on_ground, f, out):
     pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, ref[10], dt, on_ground, f, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_acceleration(pp, ps, rd, ref, dt, on_ground):
     """PidCascade.acceleration_command: the outer loop's commanded acceleration (integrators in ps)."""
     ex, ey, ez = ref[0] - rd[0], ref[1] - rd[1], ref[2] - rd[2]
@@ -384,7 +386,7 @@ def pid_acceleration(pp, ps, rd, ref, dt, on_ground):
     return ax, ay, az
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, yaw_rate, dt, on_ground, f, out):
     """PidCascade.from_acceleration for a commanded acceleration and the yaw-rate setpoint (out as pid_update)."""
     grav = pp[P_G]
@@ -457,7 +459,7 @@ def pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, yaw_rate, dt, on_ground, 
 
 
 # ---------------------------------------------------------------------------------------------- battery estimate
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def monitor_update(bm, t, voltage, current):
     """BatteryMonitor.update in place on bm."""
     dt = 0.0 if bm[B_INIT] == 0.0 else t - bm[B_LAST_T]
@@ -483,7 +485,7 @@ def monitor_update(bm, t, voltage, current):
     bm[B_SOC] = m if m > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def monitor_charge_state(bm):
     """BatteryMonitor.charge_state: 4 emergency, 3 critical, 2 low, 1 none."""
     r = bm[B_SOC]
@@ -494,3 +496,7 @@ def monitor_charge_state(bm):
     if r < bm[B_LOW]:
         return 2
     return 1
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals(), _mixer)

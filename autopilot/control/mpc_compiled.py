@@ -42,6 +42,9 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
+from autopilot.control import mpc_status as _mpc_status
+from autopilot.control import qp_dual as _qp_dual
 from autopilot.control.mpc_status import (  # noqa: F401 (the codes, re-exported: mpc.py, the kernels, tests)
     FAILED_INFEASIBLE,
     FAILED_MAX_ITER,
@@ -293,7 +296,7 @@ def solve_theta(qpd, ws) -> tuple[int, int]:
     return qp_solve(qpd, ws)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def mpc_observe(mem, cfg, qw, qx, qy, qz, fx, fy, fz, dt_s: float, on_ground: bool) -> bool:
     """The every-step part of `mpc_step` (quaternion and specific force of the reading): rotor model,
     observer, the held or pending correction. Returns whether an MPC solve is due now (`mpc_solve`)."""
@@ -391,3 +394,7 @@ class CompiledUpperLevel:
         self.pid_i[:] = (pid.ix, pid.iy, pid.iz, pid.iyaw)
         return mpc_solve(self.mem, self.cfg, self.qpd, self.ws, self.sens, self.ref, self.pid_i,
                          self.stage_code(ref.stage))
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals(), _mpc_status, _qp_dual)

@@ -31,6 +31,8 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
+
 DUAL_OPTIMAL = 0
 DUAL_INFEASIBLE = 1
 DUAL_MAX_ITER = 2
@@ -232,3 +234,7 @@ def dual_solve(J0, A, anorm, lo, hi, x, J, R, d, z, r, lam, act, is_act, warm, a
     for k in range(2 * m):
         warm[k] = is_act[k]
     return status, it, n_act
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals())

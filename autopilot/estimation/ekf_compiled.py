@@ -26,6 +26,7 @@ import numpy as np
 import pymap3d
 from numba import njit
 
+from autopilot.compiled_cache import track
 from autopilot.estimation import ekf as E
 from autopilot.estimation.measurements import GpsSample, ImuSample
 from autopilot.types import SensorReading
@@ -124,7 +125,7 @@ def reading_of(rd: np.ndarray, m: np.ndarray) -> SensorReading:
 
 
 # ---------------------------------------------------------------------------------------------- the step
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
     """EkfEstimator.update at t on the samples in m (the IMU's always, GPS / baro / mag where `got` says),
     then its reading into rd; 0, or 1 if the reference must take this step (see the module docstring)."""
@@ -158,7 +159,7 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _predict(ep, es, x, P, hist, m):
     """EkfEstimator._predict."""
     fx, fy, fz = propagate_nominal(x, m[2], m[3], m[4], m[5], m[6], m[7], m[1], ep[P_G])
@@ -238,7 +239,7 @@ def _baro(ep, es, x, P, m):
         es[S_REJ + 2] += 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _output(x, m, t, on_ground, rd):
     """EkfEstimator._output's numbers: the state, its Euler angles, the bias-corrected last IMU sample."""
     for i in range(10):
@@ -267,7 +268,7 @@ def _exp_half(hx, hy, hz):
     return 1.0, hx, hy, hz
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
     """ekf_core.propagate_nominal."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -412,3 +413,7 @@ def to_enu(ep, lat_deg, lon_deg, alt):
     east = -slon * u + clon * v
     north = -slat * t + clat * w
     return east, north
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals(), E)

@@ -18,6 +18,8 @@ import math
 
 from numba import njit
 
+from autopilot.compiled_cache import track
+
 N_STATE, N_AUX, N_PARAM = 17, 11, 20
 EULER, RK4 = 0, 1
 
@@ -55,7 +57,7 @@ def _clip(c, lo, hi):
     return lo if c < lo else (hi if c > hi else c)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # (inlined: no reference counting of its arrays per step)
 def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
     """One step of `Quadrotor.step` in place on (s, a)."""
     lo, hi, k = p[12], p[13], p[15]
@@ -160,3 +162,7 @@ def quad_period(s, a, p, dt, c0, c1, c2, c3, winds, m, integrator, grounded):
     for j in range(m):
         quad_step(s, a, p, dt, c0, c1, c2, c3, winds[j, 0], winds[j, 1], winds[j, 2], integrator)
         grounded[j] = a[10]
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals())

@@ -9,12 +9,16 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
 from autopilot.control import compiled as C
 from autopilot.control import mpc_compiled as mc
+from autopilot.control import wall_clock as _wall_clock
 from autopilot.control.compiled import PS_N
 from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
+from sitl import battery as _battery
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
+from sitl.dynamics import kernels as _kernels
 from sitl.dynamics.kernels import quad_step
 from sitl.sensors import compiled as SC
 
@@ -44,7 +48,7 @@ BW_N = 14  # world battery: consumed 0, energy 1, current 2, power 3, voltage 4,
 # cells 8, V charged 9, V empty 10, capacity 11, off 12, OCV exponent 13
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def battery_update(bw, t, w0, w1, w2, w3):
     """sitl.battery.Battery.update in place on bw."""
     dt = 0.0 if bw[6] == 0.0 else t - bw[5]
@@ -74,7 +78,7 @@ def battery_update(bw, t, w0, w1, w2, w3):
         bw[1] += power * dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _read(s, a, clock, rd):
     for i in range(13):
         rd[i if i < 10 else i + 3] = s[i]
@@ -84,21 +88,21 @@ def _read(s, a, clock, rd):
     rd[20] = clock[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _copy_into(dst, o, src):
     for i in range(src.shape[0]):
         dst[o + i] = src[i]
     return o + src.shape[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _copy_from(src, o, dst):
     for i in range(dst.shape[0]):
         dst[i] = src[o + i]
     return o + dst.shape[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
     """The state one control step's sensing and estimation can change (the history row it may write next).
     (Array by array, element by element: no tuple of arrays or row views, which numba reference-counts.)"""
@@ -118,7 +122,7 @@ def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
             snap_p[i, j] = P[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
     o = _copy_from(snap, 0, ss)
     o = _copy_from(snap, o, last)
@@ -350,3 +354,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             sensed = -1
         # else the reference takes it from its control on, on this reading (Simulation.presensed)
     return k, ns, reason, sensed == k
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals(), C, mc, _wall_clock, EC, _battery, _kernels, SC)

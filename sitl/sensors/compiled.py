@@ -23,10 +23,13 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
 from autopilot.control import compiled as C
+from autopilot.estimation import ekf_compiled as _ekf_compiled
 from autopilot.estimation.ekf_compiled import GOT_BARO, GOT_GPS, GOT_MAG, M_BARO, M_GPS, M_MAG, M_N
 from autopilot.estimation.measurements import BaroSample, GpsSample, ImuSample, MagSample
 from sitl.sensors import atmosphere
+from sitl.sensors import atmosphere as _atmosphere
 
 # sp: IMU 0-7, GPS 8-20, baro 21-24, mag 25-29, atmosphere 30-34
 P_GB, P_AB, P_GN, P_AN, P_VIB, P_GRW, P_ARW, P_W4 = range(8)
@@ -132,7 +135,7 @@ def unpack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np
     return li
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sense_blocked(sp, ss, nk, gq, t, n_imu, n_gps, n_baro, n_mag):
     """Whether `sense_step` at t would need more normals than its arrays hold (or a ring slot): checked before
     it runs."""
@@ -145,7 +148,7 @@ def sense_blocked(sp, ss, nk, gq, t, n_imu, n_gps, n_baro, n_mag):
     return t >= ss[S_MAG_NEXT] - 1e-9 and nk[3] >= n_mag.shape[0]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, geo, s, a, t):
     """SensorSuite.read at t (the quadrotor's clock) on the state s, a (sitl/dynamics/kernels.py layout), no
     fault active: the IMU sample into last, the GPS / baro / mag samples that arrive; returns GOT_* bits."""
@@ -183,7 +186,7 @@ def sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, geo, s, a, t):
     return got
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _imu(sp, ss, nz, j, t, dt, ox, oy, oz, fx, fy, fz, frac2, last):
     """ImuModel.sample with the normals of row j of nz (indexed, not a row view: no reference counting)."""
     sg, sa = sp[P_GN], sp[P_AN]
@@ -228,7 +231,7 @@ def _gps_measure(sp, ss, gq, nz, j, geo, t, s):
     ss[S_COUNT] += 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _baro(sp, ss, nz, j, t, z, last):
     """BaroModel.sample with atmosphere.pressure_pa / temperature_k at the true altitude AMSL."""
     ss[S_BARO_NEXT] = t + sp[P_BARO_PERIOD]
@@ -248,3 +251,7 @@ def rotate_to_body(qw, qx, qy, qz, x, y, z):
     return ((1 - 2 * (qy * qy + qz * qz)) * x + 2 * (qx * qy + qw * qz) * y + 2 * (qx * qz - qw * qy) * z,
             2 * (qx * qy - qw * qz) * x + (1 - 2 * (qx * qx + qz * qz)) * y + 2 * (qy * qz + qw * qx) * z,
             2 * (qx * qz + qw * qy) * x + 2 * (qy * qz - qw * qx) * y + (1 - 2 * (qx * qx + qy * qy)) * z)
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals(), C, _ekf_compiled, _atmosphere)

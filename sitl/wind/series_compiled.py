@@ -11,6 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot.compiled_cache import track
+
 
 @njit(cache=True)
 def sinusoid_series(tau, starts, omegas, amps, mean, lo, hi, clip, i0, out):
@@ -29,3 +31,7 @@ def sinusoid_series(tau, starts, omegas, amps, mean, lo, hi, clip, i0, out):
                 v = lo[c] if v < lo[c] else (hi[c] if v > hi[c] else v)
             out[j, c] = v
     return i
+
+
+# numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
+track(globals())
