@@ -111,8 +111,11 @@ def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicl
     linked = _marks([e for e in events if e[0] >= t_arm])
 
     # the same plan, seed and fault headless, armed, started and injected at the linked vehicle's sim times
+    # (the injection on the physics step the log's time rounds to: the log's float seconds can land a hair
+    # after it, and the headless fault then acted one control period later than the linked one)
+    t_fault = round(linked[0] / SimConfig.dt_s) * SimConfig.dt_s
     sim = Simulation(SimConfig(mission=load_mission(str(PLAN)), controller="pid", sensors="realistic",
-                               params={"CTRL_TYPE": 0}, faults=[FaultSpec(linked[0], UNITS["gps"], TYPES["off"])]))
+                               params={"CTRL_TYPE": 0}, faults=[FaultSpec(t_fault, UNITS["gps"], TYPES["off"])]))
     _step_to(sim, t_arm)
     assert sim.autopilot.arm() == (True, "")
     _step_to(sim, t_mission)
