@@ -22,15 +22,21 @@ $(STAMP): pyproject.toml
 pyc:
 	@$(BIN)/python -m compileall -q -j 0 autopilot sitl gcs_scripts logformat >/dev/null
 
-# numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): four
+# numba compiles the `--core numba` kernels once and caches them beside the sources (cache=True): five
 # headless flights at set-up (the flight kernel with pid and with the compiled MPC, on ideal and on realistic
-# sensing: its sensor and EKF kernels, and the per-period kernel for the steps it hands back) so that neither
-# the first `sitl fly --core numba` nor the suite pays the compile
+# sensing: its sensor and EKF kernels, and the per-period kernel for the steps it hands back; the random
+# sinusoid's series; Dryden wind: the compiled step alone) so that neither the first `sitl fly --core numba`
+# nor the suite pays the compile
 warm:
 	@echo "compiling the numba kernels (cached in the source tree)"
 	@for args in "--controller pid --sensors ideal" "--controller pid-mpc --sensors ideal --param MPC_QP_SOLVER=1" \
-	    "--controller pid" "--controller pid-mpc --param MPC_QP_SOLVER=1"; do \
+	    "--controller pid" "--controller pid-mpc --param MPC_QP_SOLVER=1 --wind table3" \
+	    "--controller pid --sensors ideal --wind dryden-light"; do \
 	  $(BIN)/sitl fly missions/paper_table1.plan --core numba $$args --quiet >/dev/null || exit 1; done
+	@# the kernels the flight inlines but the equality tests also call on their own (the mixer, the PID, the
+	@# guidance sample, the sensors' and the EKF's steps, mpc_step): compiled here once, not in the suite
+	@$(BIN)/python -m pytest -q -n 0 -p no:cacheprovider tests/test_flight_kernel.py tests/test_flight_kernel_sensing.py \
+	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step" >/dev/null
 
 # Debian's chromium for tests/test_report_browser.py, installed with the rest of the set-up (as root, with
 # apt-get, only when absent) so that `make test` does not spend its first half-minute in apt-get; the test's
