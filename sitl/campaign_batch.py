@@ -6,11 +6,13 @@ it but the seed, so a batch is `(spec, [seed, ...])` and its results equal the s
 validated, the parameter table; what a worker process shares is paid once per process and kept between batches
 (imports, OSQP, numba's compiled kernels loaded from their disk cache, `--core numba`).
 
-`fly_batch` is the one place that decides how a batch's flights are stepped. Today each flight runs through
-`Simulation` / `fly_headless` (the reference loop, or the compiled core when `spec.core` selects it and it
-covers the configuration: it falls back by itself otherwise). A lockstep driver that steps many flights
-together (arrays over flights, or one compiled loop over flights) takes the same `(spec, seeds)` and returns
-the same records, so the campaign engine, its store and its tests do not change when it lands.
+`fly_batch` is the one place that decides how a batch's flights are stepped. Each flight runs through
+`Simulation` / `fly_headless` (the compiled core when `spec.core` selects it and it covers the configuration:
+it falls back by itself otherwise), one after the other: for the same compiled step, stepping the flights in
+lockstep over arrays measured 0.67-0.84x of this on the development CPU (benchmarks/bench_lockstep.py,
+docs/scaling.md), so a batch shares its set-up instead (the plan here; per process the parameter table, the
+wind configuration, the QP's matrices and the loaded kernels). A lockstep driver would take the same
+`(spec, seeds)` and return the same records, so the campaign engine, its store and its tests would not change.
 
 A record is `{"seed": s, "metrics": {...}}` or, for a flight that raised, `{"seed": s, "error": {"type":
 "ValueError", "message": "first line"}}`: one flight's failure never takes the rest of its batch.
