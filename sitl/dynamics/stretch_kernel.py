@@ -39,7 +39,7 @@ CK_N = 27  # checks: element end 0, fault time or data-link deadline 1, fd armed
 # COM_DISARM_LAND 24, idle rotor speed 25, pid-mpc as reset() left it (AdaptivePidMpc.at_reset) 26
 (EXIT_WINDOW, EXIT_ELEMENT, EXIT_FAULT, EXIT_GROUND, EXIT_FAILURE_DETECTOR, EXIT_BATTERY, EXIT_FENCE,
  EXIT_TOUCHDOWN, EXIT_MPC, EXIT_SENSING, EXIT_NOISE) = range(11)
-SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_save)
+SNAP_N = SC.SS_N + SC.LS_N + EC.ES_N + 16 + RD_N + 6  # a control step's sensing, to take back (_snapshot)
 KIND_PID, KIND_MPC = 0, 1  # the controller: PidCascade, AdaptivePidMpc with its compiled upper level
 SL_N = 7  # pid-mpc's last solve as its log internals carry it: solve_ms 0, status code 1 (mpc_compiled.status_code),
 # fallback 2, iterations 3; the wall-time budget s 4 (0: none), the stage code 5, solves in this stretch 6
@@ -89,55 +89,44 @@ def _read(s, a, clock, rd):
 
 
 @njit(cache=True, inline="always")
-def _copy_into(dst, o, src):
-    for i in range(src.shape[0]):
-        dst[o + i] = src[i]
-    return o + src.shape[0]
+def _swap(snap, o, v, back):
+    """v into snap[o:], or (back) snap[o:] into v; returns the offset after v."""
+    for i in range(v.shape[0]):
+        if back:
+            v[i] = snap[o + i]
+        else:
+            snap[o + i] = v[i]
+    return o + v.shape[0]
 
 
 @njit(cache=True, inline="always")
-def _copy_from(src, o, dst):
-    for i in range(dst.shape[0]):
-        dst[i] = src[o + i]
-    return o + dst.shape[0]
-
-
-@njit(cache=True, inline="always")
-def _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    """The state one control step's sensing and estimation can change (the history row it may write next).
-    (Array by array, element by element: no tuple of arrays or row views, which numba reference-counts.)"""
-    o = _copy_into(snap, 0, ss)
-    o = _copy_into(snap, o, last)
-    o = _copy_into(snap, o, es)
-    o = _copy_into(snap, o, x)
-    o = _copy_into(snap, o, rd)
+def _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, back):
+    """The state one control step's sensing and estimation can change (the history row it may write next) into
+    the snapshot, or (back) the snapshot into the state. Array by array, element by element: no tuple of
+    arrays or row views, which numba reference-counts."""
+    o = _swap(snap, 0, ss, back)
+    o = _swap(snap, o, last, back)
+    o = _swap(snap, o, es, back)
+    o = _swap(snap, o, x, back)
+    o = _swap(snap, o, rd, back)
     r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
     for i in range(hist.shape[1]):
-        snap[o + i] = hist[r, i]
+        if back:
+            hist[r, i] = snap[o + i]
+        else:
+            snap[o + i] = hist[r, i]
     for i in range(4):
-        snap_nk[i] = nk[i]
+        if back:
+            nk[i] = snap_nk[i]
+        else:
+            snap_nk[i] = nk[i]
     n = P.shape[0]
     for i in range(n):
         for j in range(n):
-            snap_p[i, j] = P[i, j]
-
-
-@njit(cache=True, inline="always")
-def _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p):
-    o = _copy_from(snap, 0, ss)
-    o = _copy_from(snap, o, last)
-    o = _copy_from(snap, o, es)
-    o = _copy_from(snap, o, x)
-    o = _copy_from(snap, o, rd)
-    r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
-    for i in range(hist.shape[1]):
-        hist[r, i] = snap[o + i]
-    for i in range(4):
-        nk[i] = snap_nk[i]
-    n = P.shape[0]
-    for i in range(n):
-        for j in range(n):
-            P[i, j] = snap_p[i, j]
+            if back:
+                P[i, j] = snap_p[i, j]
+            else:
+                snap_p[i, j] = P[i, j]
 
 
 @njit(cache=True)
@@ -163,7 +152,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
-    give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_restore) for the
+    give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_snapshot) for the
     reference to take whole; at a step that stops after the reading (the solve record full, a check that may act)
     the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
     where the stretch made no progress: taken back)."""
@@ -192,7 +181,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 if SC.sense_blocked(sp, ss, nk, gq, tc, n_imu, n_gps, n_baro, n_mag):
                     reason = EXIT_NOISE  # more normals than drawn ahead (or a ring slot): the reference's step
                     break
-                _save(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+                _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, False)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
                 if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd) != 0:
@@ -350,7 +339,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             break
     if sensed == k:  # stopped after this step's sensing, before its control
         if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
-            _restore(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p)
+            _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, True)
             sensed = -1
         # else the reference takes it from its control on, on this reading (Simulation.presensed)
     return k, ns, reason, sensed == k
