@@ -59,7 +59,7 @@ class ArmedFor:
 @pytest.fixture(scope="module")
 def sessions():
     port = _free_tcp_port()
-    with vehicle(plan=PLAN, wind="table3", speed=4, controller="pid", core="python",
+    with vehicle(plan=PLAN, wind="table3", speed=4, controller="pid", core="numba",  # (the cheaper core here)
                  extra_args=["--foxglove", f"127.0.0.1:{port}"], startup_timeout_s=60) as v:
         fly = subprocess.Popen([sys.executable, "-m", "gcs_scripts.cli", "fly", str(PLAN), "--url", v.mavsdk_url,
                                 "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -273,7 +273,7 @@ def test_arm_takeoff_hold_land_autodisarm_and_modes(vehicles):
 @pytest.mark.slow
 def test_mission_example_style_pause_resume_finish_and_return(vehicles):
     """MAVSDK's mission example, on a 9-item coastal mission at --speed 5 with the default controller."""
-    v = vehicles(speed=5.0, controller="pid-mpc")
+    v = vehicles(speed=5.0, controller="pid-mpc", core="numba")  # (a long flight: the compiled core costs less)
     wps = [(20, 10, 15), (60, 10, 15), (80, 40, 20), (60, 70, 20), (20, 70, 18), (0, 40, 15), (30, 30, 15),
            (50, 20, 12), (10, 5, 10)]
 

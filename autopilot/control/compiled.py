@@ -1,7 +1,7 @@
 """The flight software's per-step kernels compiled with numba (`njit(cache=True)`) over plain float arrays: the
 PID cascade of eq. 13 with its attitude/rate loops, integrators and anti-windup (autopilot/control/pid.py), the
 mixer with PX4's sequential desaturation (autopilot/control/mixer.py), the quintic segment sample of eq. 18-19
-(autopilot/guidance/segments.py, quintic.py) and the battery estimate (autopilot/battery_monitor.py).
+(autopilot/guidance/segments.py, quintic.py); the battery estimate's is autopilot/battery_compiled.py.
 
 The same arithmetic in the same order as the readable reference, which stays the definition: the world-side
 driver sitl/dynamics/flight_kernel.py runs whole stretches of a headless flight through these kernels and
@@ -15,7 +15,6 @@ Packed arrays (built by the `pack_*` functions from the parameter table's object
 - PID parameters `pp` (PP_N): gains, the airframe the flight software believes in (AP_*), its limits.
 - PID state `ps` (PS_N): integrators ix, iy, iz, iroll, ipitch, iyaw, then the six saturation flags.
 - a guidance element `el` (EL_N): kind (EL_SEGMENT / EL_HOLD), t0, T, the three quintics, yaw blend.
-- the battery estimate `bm` (BM_N): state then its parameters.
 This module never imports the simulator.
 """
 
@@ -41,10 +40,6 @@ PS_N = 12
 EL_SEGMENT, EL_HOLD, EL_TOUCHDOWN = 0.0, 1.0, 2.0
 EL_N = 27  # kind, t0, T, cx 3-8, cy 9-14, cz 15-20, T_yaw, yaw0, yaw1, hold/touchdown yaw 25, touchdown speed 26
 # (the point of a hold or a touchdown in cx[0], cy[0], cz[0])
-# battery estimate: state, then parameters
-(B_V, B_I, B_MAH, B_J, B_SOC, B_INIT, B_LAST_T, B_CELLS, B_VE, B_VC, B_R, B_CAP, B_EMERG, B_CRIT,
- B_LOW) = range(15)
-BM_N = 15
 
 
 def pack_pid(ctrl) -> np.ndarray:
@@ -83,15 +78,6 @@ def pack_element(el) -> np.ndarray | None:
             out[26] = el.speed
         return out
     return None
-
-
-def pack_monitor(mon) -> np.ndarray:
-    """The battery estimate's state and parameters (autopilot/battery_monitor.py)."""
-    p = mon.params
-    st = mon.state()
-    return np.array([*st, float(mon.cells), float(p["BAT1_V_EMPTY"]), float(p["BAT1_V_CHARGED"]),
-                     float(p["BAT1_R_INTERNAL"]), float(p["BAT1_CAPACITY"]), float(p["BAT_EMERGEN_THR"]),
-                     float(p["BAT_CRIT_THR"]), float(p["BAT_LOW_THR"])], np.float64)
 
 
 # ---------------------------------------------------------------------------------------------- elementary
@@ -456,46 +442,6 @@ def pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, yaw_rate, dt, on_ground, 
     _short(u4, out[7], sy0, sy1, ps, 10)
     out[8], out[9], out[10] = roll_d, pitch_d, yaw_d
     out[11], out[12], out[13] = ax, ay, az
-
-
-# ---------------------------------------------------------------------------------------------- battery estimate
-@njit(cache=True, inline="always")
-def monitor_update(bm, t, voltage, current):
-    """BatteryMonitor.update in place on bm."""
-    dt = 0.0 if bm[B_INIT] == 0.0 else t - bm[B_LAST_T]
-    bm[B_LAST_T] = t
-    bm[B_V], bm[B_I] = voltage, current
-    used = current * dt / 3.6 if dt > 0 else 0.0
-    bm[B_MAH] += used
-    if dt > 0:
-        bm[B_J] += voltage * current * dt
-    ve, vc = bm[B_VE], bm[B_VC]
-    v = voltage / bm[B_CELLS] + current * bm[B_R]
-    x = (v - ve) / (vc - ve)
-    x = x if x > 0.0 else 0.0
-    soc_v = x if x < 1.0 else 1.0
-    if bm[B_INIT] == 0.0:
-        bm[B_INIT] = 1.0
-        bm[B_SOC] = soc_v
-    w = 0.03 * (1.0 - soc_v)
-    soc = (1.0 - w) * bm[B_SOC] + w * soc_v - used / bm[B_CAP]
-    cr = 1.0 - bm[B_MAH] / bm[B_CAP]
-    cr = cr if cr > 0.0 else 0.0
-    m = cr if cr < soc else soc
-    bm[B_SOC] = m if m > 0.0 else 0.0
-
-
-@njit(cache=True, inline="always")
-def monitor_charge_state(bm):
-    """BatteryMonitor.charge_state: 4 emergency, 3 critical, 2 low, 1 none."""
-    r = bm[B_SOC]
-    if r < bm[B_EMERG]:
-        return 4
-    if r < bm[B_CRIT]:
-        return 3
-    if r < bm[B_LOW]:
-        return 2
-    return 1
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)

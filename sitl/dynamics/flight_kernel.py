@@ -59,6 +59,7 @@ import math
 
 import numpy as np
 
+from autopilot import battery_compiled as BC
 from autopilot.autopilot import IDLE_RADPS, LAND_CONFIRM_S
 from autopilot.commander import FENCE_CHECK_S
 from autopilot.control import compiled as C
@@ -102,7 +103,7 @@ class FlightKernel:
         self.smp = np.zeros((2, NS))  # (the warm-up call and stretches with no sink: no row is written)
         self.rd, self.ref, self.ctl = np.zeros(RD_N), np.zeros(11), np.zeros(24)
         self.ck, self.clock, self.wind_last = np.zeros(CK_N), np.zeros(1), np.zeros(3)
-        self.ps, self.bw, self.bm = np.zeros(C.PS_N), np.zeros(BW_N), np.zeros(C.BM_N)
+        self.ps, self.bw, self.bm = np.zeros(C.PS_N), np.zeros(BW_N), np.zeros(BC.BM_N)
         self.ctrl = ctrl = sim.autopilot.controller
         self.mpc = type(ctrl) is AdaptivePidMpc  # its compiled upper level (flight_kernel_for)
         self.kind = KIND_MPC if self.mpc else KIND_PID
@@ -163,7 +164,7 @@ class FlightKernel:
         ck[5], ck[6] = float(p["FD_FAIL_P"] > 0), math.radians(p["FD_FAIL_P"])
         ck[10], ck[19], ck[20] = FENCE_CHECK_S, LAND_CONFIRM_S, LANDED_CONFIRM_S
         ck[24], ck[25] = p["COM_DISARM_LAND"], IDLE_RADPS
-        self.bm[:] = C.pack_monitor(sim.autopilot.battery)
+        self.bm[:] = BC.pack_monitor(sim.autopilot.battery)
         b = sim.battery
         self.bw[7:] = (float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]), float(p["BAT1_V_EMPTY"]),
                        b.capacity_mah, 0.0, 1.6)

@@ -9,6 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
+from autopilot import battery_compiled as BC
 from autopilot.compiled_cache import track
 from autopilot.control import compiled as C
 from autopilot.control import mpc_compiled as mc
@@ -215,7 +216,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                                                 or (ck[5] != 0.0 and abs(rd[11]) > ck[6])):
                 reason = EXIT_FAILURE_DETECTOR
                 break
-            if C.monitor_charge_state(bm) > ck[7]:
+            if BC.monitor_charge_state(bm) > ck[7]:
                 reason = EXIT_BATTERY
                 break
             fence_due = t >= ck[9]
@@ -289,7 +290,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
         if k == next_sample:
             next_sample += sample_div
             battery_update(bw, t, s[13], s[14], s[15], s[16])
-            C.monitor_update(bm, t, bw[4], bw[2])
+            BC.monitor_update(bm, t, bw[4], bw[2])
             if want:
                 row = smp[ns]
                 row[0] = t
@@ -346,4 +347,4 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
-track(globals(), C, mc, _wall_clock, EC, _battery, _kernels, SC)
+track(globals(), C, BC, mc, _wall_clock, EC, _battery, _kernels, SC)
