@@ -274,29 +274,22 @@ class AdaptivePidMpc:
 
     def stretch_solved(self, solves) -> None:
         """The solves a compiled stretch took (rows: wall s around the compiled step, status, iterations, over
-        budget), counted as `_update_compiled` counts its own: statistics, fallbacks, the last solve."""
-        n = len(solves)
-        if n == 0:
+        budget) into the statistics, the fallbacks and the log internals' last solve; `_update_compiled`
+        counts its own solves here too, one row at a time."""
+        if len(solves) == 0:
             return
-        if n > 1:  # all but the last as arrays (the same rule as _count_solve's, element for element)
-            head = solves[:-1]
-            over = head[:, 3] != 0.0
-            self.fallbacks += int((~(head[:, 1] > 0) | over).sum())
-            self.solve_ms.extend((head[:, 0] * 1e3).tolist())
-            self.iters.extend(head[:, 2].astype(np.int64).tolist())
-        elapsed_s, status, iters, over = solves[-1].tolist()
-        self._count_solve(elapsed_s, status, iters, over != 0.0)  # (and the log internals' last solve)
+        over = solves[:, 3] != 0.0
+        fallback = ~(solves[:, 1] > 0) | over
+        self.fallbacks += int(fallback.sum())
+        self.solve_ms.extend((solves[:, 0] * 1e3).tolist())
+        self.iters.extend(solves[:, 2].astype(np.int64).tolist())
+        self._last = {"solve_ms": self.solve_ms[-1],
+                      "status": "over budget" if over[-1] else self._mc.STATUS_TEXT[int(solves[-1, 1])],
+                      "fallback": bool(fallback[-1]), "iters": self.iters[-1]}
 
     def _count_solve(self, elapsed_s: float, status, iters, over: bool) -> None:
-        """One compiled solve into the statistics, the fallbacks and the log internals' last solve."""
-        fallback = not status > 0 or over
-        self.fallbacks += fallback
-        ms = elapsed_s * 1e3
-        it = int(iters)
-        self.solve_ms.append(ms)
-        self.iters.append(it)
-        self._last = {"solve_ms": ms, "status": "over budget" if over else self._mc.STATUS_TEXT[int(status)],
-                      "fallback": fallback, "iters": it}
+        """One compiled solve of `_update_compiled`, counted as a stretch's are."""
+        self.stretch_solved(np.array([[elapsed_s, float(status), float(iters), 1.0 if over else 0.0]]))
 
     def stretch_internals(self) -> dict:
         """The log internals that stay as they are between two solves (status of the last solve, gains)."""

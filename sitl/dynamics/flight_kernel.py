@@ -122,9 +122,9 @@ class FlightKernel:
         self.snap, self.snap_nk, self.snap_p = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64), np.zeros((15, 15))
         self.sp, self.ep = np.zeros(SC.SP_N), np.zeros(EC.EP_N)
         self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
-        self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (a block not drawn yet: k = BLOCK)
+        self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (placeholders: warm-up, ideal sensing)
         self.sgeo = self.geo
-        # (last IMU sample, estimator time, kernel's sensing arguments) as the last stretch left the suite and
+        # (last IMU sample, estimator time) as the last stretch left the suite and
         # the estimator: while neither has stepped since, the arrays still hold their state (no packing)
         self._synced: tuple | None = None
         if self.sensing:
@@ -324,21 +324,16 @@ class FlightKernel:
         """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
         suite, est = self.sim.sensors, self.sim.estimator
         s = self._synced
-        if s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
-                and suite._t_prev == s[1]:
-            noise = self._noise(bound)
-            if all(a is b for a, b in zip(noise, s[2][5:9], strict=True)):
-                return s[2]
-            self._args = s[2][:5] + tuple(noise) + s[2][9:]
-            return self._args
-        if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
-            return None
-        noise = self._noise(bound)
-        EC.pack_state(est, self.es)
-        ep = self.ep
-        ep[EC.P_DECL] = est.declination_rad or 0.0
-        ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
-        self._args = self._sensing_arrays(*noise, est.x, est.P, est._hist)
+        synced = s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
+            and suite._t_prev == s[1]  # (then the arrays still hold the suite's and the estimator's state)
+        if not synced:
+            if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
+                return None
+            EC.pack_state(est, self.es)
+            ep = self.ep
+            ep[EC.P_DECL] = est.declination_rad or 0.0
+            ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
+        self._args = self._sensing_arrays(*self._noise(bound), est.x, est.P, est._hist)
         return self._args
 
     def _unpack_sensing(self, k: int, sensed: bool):
@@ -350,7 +345,7 @@ class FlightKernel:
         imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
         EC.unpack_state(est, self.es, imu, suite.last["gps"])
         est._reading = EC.reading_of(self.rd, self.last)
-        self._synced = (imu, est.t_s, self._args)
+        self._synced = (imu, est.t_s)
         if not sensed:
             return est._reading
         sim.presensed = (k, est._reading)

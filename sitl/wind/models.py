@@ -329,7 +329,7 @@ class RandomSinusoid(Component):
         self._signs: list[float] = []
         self._omegas: list[float] = []
         self._i = 0
-        self._arrays = (0, None, None, None)
+        self._arrays: tuple = (0,)  # (intervals covered, then their arrays: built by _series when needed)
         self._extend()
 
     def _extend(self) -> None:
