@@ -270,3 +270,63 @@ def test_segments_are_the_runs_of_one_stage_among_the_window_indices():
         stage = [str(x) for x in rng.choice(["takeoff", "cruise", "landing"], n, p=[0.1, 0.8, 0.1])]
         idx = np.nonzero(rng.random(n) < 0.8)[0]
         assert segments(SimpleNamespace(stage=stage), idx) == by_definition(stage, idx)
+
+
+def test_recovery_time_is_the_first_held_return_under_the_threshold():
+    """metrics.recovery_time (runs as arrays) against the definition, sample by sample: from the peak wind the
+    deviation first grows, then the first run under twice the calm level that lasts 1 s (or one still running
+    at the end of the window after 0.2 s) gives the time."""
+    from types import SimpleNamespace
+
+    from autopilot.mission.metrics import recovery_time
+
+    def by_definition(t, wind, dev3, calm):
+        f = np.linalg.norm(wind, axis=1)
+        if len(t) == 0 or f.max() <= 1e-9:
+            return None
+        k0 = int(np.argmax(f))
+        thresh = 2.0 * max(calm, 1e-3)
+        k = k0
+        while k < len(t) and dev3[k] <= thresh and t[k] - t[k0] < 0.5:
+            k += 1
+        start = None
+        for j in range(k, len(t)):
+            if dev3[j] <= thresh:
+                start = j if start is None else start
+                if t[j] - t[start] >= 1.0:
+                    return float(t[start] - t[k0])
+            else:
+                start = None
+        if start is not None and t[-1] - t[start] >= 0.2:
+            return float(t[start] - t[k0])
+        return None
+
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(300):
+        n = int(rng.integers(0, 400))
+        t = np.cumsum(rng.uniform(0.005, 0.02, n))
+        wind = rng.normal(0.0, 1.0, (n, 3)) * (rng.random() < 0.95)
+        dev3 = np.abs(0.05 + np.cumsum(rng.normal(0.0, 0.004, n))) * (rng.random(n) < 0.97)
+        calm = float(rng.uniform(0.0, 0.05))
+        s = SimpleNamespace(t_s=t, wind_mps=wind)
+        got = recovery_time(s, np.arange(n), dev3, calm)
+        assert got == by_definition(t, wind, dev3, calm)
+        found += got is not None
+    assert 30 < found < 270  # both outcomes drawn
+
+
+def test_deviation_statistics_are_their_definitions():
+    """metrics._stats: mean |d|, max |d| and rms per axis and the rms of the 3-D norm, to rounding."""
+    from autopilot.mission.metrics import _stats
+
+    d = np.random.default_rng(8).normal(0.0, 1.0, (1001, 3))
+    got = _stats(d)
+    for i in range(3):
+        col = [float(v) for v in d[:, i]]
+        assert got["mean_abs"][i] == pytest.approx(sum(abs(v) for v in col) / len(col), rel=1e-12)
+        assert got["max_abs"][i] == max(abs(v) for v in col)
+        assert got["rms"][i] == pytest.approx(math.sqrt(sum(v * v for v in col) / len(col)), rel=1e-12)
+    norm2 = [float(x * x + y * y + z * z) for x, y, z in d]
+    assert got["rms_3d"] == pytest.approx(math.sqrt(sum(norm2) / len(norm2)), rel=1e-12)
+    assert _stats(np.zeros((0, 3)))["rms_3d"] is None

@@ -89,12 +89,14 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 def _stats(d: np.ndarray) -> dict:
+    """mean |d|, max |d| and rms per axis, and the rms of the 3-D norm, of an (N, 3) series."""
     if len(d) == 0:
         return {"mean_abs": [None] * 3, "max_abs": [None] * 3, "rms": [None] * 3, "rms_3d": None}
-    a = np.abs(d)
-    return {"mean_abs": [float(x) for x in a.mean(axis=0)], "max_abs": [float(x) for x in a.max(axis=0)],
-            "rms": [float(x) for x in np.sqrt((d * d).mean(axis=0))],
-            "rms_3d": float(np.sqrt((d * d).sum(axis=1).mean()))}
+    t = np.ascontiguousarray(d.T)  # (3, N): each axis reduced along contiguous memory
+    a = np.abs(t)
+    sq = t * t
+    return {"mean_abs": a.mean(axis=1).tolist(), "max_abs": a.max(axis=1).tolist(),
+            "rms": np.sqrt(sq.mean(axis=1)).tolist(), "rms_3d": float(np.sqrt((sq[0] + sq[1] + sq[2]).mean()))}
 
 
 def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
@@ -127,17 +129,18 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
     # first the deviation has to grow (the disturbance acts), then come back under the threshold
     while k < len(idx) and dev3[k] <= thresh and t[k] - t[k0] < 0.5:
         k += 1
-    start = None
-    for j in range(k, len(idx)):
-        if dev3[j] <= thresh:
-            if start is None:
-                start = j
-            if t[j] - t[start] >= hold_s:
-                return float(t[start] - t[k0])
-        else:
-            start = None
-    if start is not None and t[-1] - t[start] >= 0.2:
-        return float(t[start] - t[k0])
+    # the runs of samples under the threshold from k on: the first that lasts hold_s, else one still running at
+    # the end of the window after at least 0.2 s
+    below = np.concatenate(([0], (dev3[k:] <= thresh).view(np.int8), [0]))
+    edges = np.diff(below)
+    starts, ends = np.nonzero(edges == 1)[0] + k, np.nonzero(edges == -1)[0] + k  # [start, end)
+    if len(starts) == 0:
+        return None
+    held = np.nonzero(t[ends - 1] - t[starts] >= hold_s)[0]
+    if len(held):
+        return float(t[starts[held[0]]] - t[k0])
+    if ends[-1] == len(idx) and t[-1] - t[starts[-1]] >= 0.2:
+        return float(t[starts[-1]] - t[k0])
     return None
 
 

@@ -64,14 +64,15 @@ class SampleBlock:
             _z(c[45], c[46], c[47], c[48]), rep(self.armed), rep(self.mode), rep(self.in_mission), internals, *sensing))
 
     def series(self):
+        """Views of the rows' columns (FlightSeries.concat copies them once; the rows are never written again)."""
         from autopilot.mission.metrics import FlightSeries
 
         r, n = self.rows, len(self.rows)
         return FlightSeries(
-            t_s=r[:, 0].copy(), pos_m=r[:, 1:4].copy(), ref_pos_m=r[:, 18:21].copy(), euler_rad=r[:, 11:14].copy(),
-            att_sp_rad=r[:, 28:31].copy(), ref_yaw_rad=r[:, 27].copy(), heading_rad=np.full(n, self.heading_rad),
-            u=r[:, 37:41].copy(), rotor_radps=r[:, 41:45].copy(), wind_mps=r[:, 31:34].copy(),
-            on_ground=r[:, 17] != 0.0, in_mission=np.full(n, self.in_mission, dtype=bool), stage=[self.stage] * n)
+            t_s=r[:, 0], pos_m=r[:, 1:4], ref_pos_m=r[:, 18:21], euler_rad=r[:, 11:14], att_sp_rad=r[:, 28:31],
+            ref_yaw_rad=r[:, 27], heading_rad=np.full(n, self.heading_rad), u=r[:, 37:41], rotor_radps=r[:, 41:45],
+            wind_mps=r[:, 31:34], on_ground=r[:, 17] != 0.0, in_mission=np.full(n, self.in_mission, dtype=bool),
+            stage=[self.stage] * n)
 
 
 def _z(*columns):
