@@ -15,6 +15,7 @@ Progress goes to stderr (sitl/campaign_progress.py).
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
@@ -212,6 +213,9 @@ def run_campaign_command(args) -> int:
     if out.exists() and not out.is_dir():
         raise CliError(f"--out {out}: not a directory")
     params = load_params(args)
+    from sitl.dynamics.compile_state import notice_if_cold
+
+    notice_if_cold(args.core or os.environ.get("SITL_CORE", "numba"), "sitl campaign: each worker")
     try:
         result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,
                               params, args.first_seed, out=out, batch_size=args.batch_size, resume=args.resume,

@@ -168,6 +168,9 @@ def cmd_fly(args) -> int:
                     sensors=args.sensors, faults=load_faults(args))
     if getattr(args, "core", None):
         cfg.core = args.core
+    from sitl.dynamics.compile_state import notice_if_cold
+
+    notice_if_cold(cfg.core, "sitl fly")
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:

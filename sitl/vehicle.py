@@ -133,6 +133,9 @@ def build_simulation(args, params: dict):
                     sensors=args.sensors, faults=load_faults(args))
     if getattr(args, "core", None):
         cfg.core = args.core
+    from sitl.dynamics.compile_state import notice_if_cold
+
+    notice_if_cold(cfg.core, "sitl run")
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:
