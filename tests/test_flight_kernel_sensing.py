@@ -149,6 +149,7 @@ def test_covariance_prediction_equals_numpy_matmul():
     """ekf_core.predict_covariance (numpy's F @ P @ F.T) and the compiled one (np.dot in numba) on random states
     and covariances: the same bits."""
     rng = np.random.default_rng(4)
+    ew = EC.workspace()  # one workspace for every call, as in a flight: F keeps its identity part
     for _ in range(500):
         x, _ = core.new_state()
         x[6:10] = euler_to_quat(*rng.standard_normal(3))
@@ -159,7 +160,7 @@ def test_covariance_prediction_equals_numpy_matmul():
         T = float(rng.uniform(0.009, 0.02))
         q = rng.uniform(1e-4, 0.5, 4).tolist()
         core.predict_covariance(x, pa, f, T, *q)
-        EC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q)
+        EC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q, ew)
         assert np.array_equal(pa, pb)
 
 
@@ -213,7 +214,7 @@ def test_compiled_ekf_step_equals_the_estimator_on_random_samples():
     ref, suite = _ready_estimator()
     fast, _ = _ready_estimator()
     assert np.array_equal(fast.P, ref.P)
-    ep, es, rd = EC.pack_params(fast), np.zeros(EC.ES_N), np.zeros(21)
+    ep, es, rd, ew = EC.pack_params(fast), np.zeros(EC.ES_N), np.zeros(21), EC.workspace()
     last = np.zeros(EC.M_N)
     g = ref.last_gps
     last[8:20] = (g.t_s, g.lat_deg, g.lon_deg, g.alt_m, *g.vel_enu_mps, g.eph_m, g.epv_m, g.sacc_mps, g.fix_type,
@@ -228,7 +229,7 @@ def test_compiled_ekf_step_equals_the_estimator_on_random_samples():
         EC.pack_state(fast, es)
         got = _m(raw, last)
         x, P, hist = fast.x.copy(), fast.P.copy(), fast._hist.copy()
-        rc = EC.ekf_step(ep, es, fast.x, fast.P, fast._hist, last, got, t, raw.on_ground, rd)
+        rc = EC.ekf_step(ep, es, fast.x, fast.P, fast._hist, last, got, t, raw.on_ground, rd, ew)
         r = ref.update(raw)
         if rc:
             handed += 1
@@ -313,6 +314,38 @@ def test_whole_table4_flight_on_realistic_sensing_equals_the_reference(controlle
     ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in (a, b))
     ma.pop("mpc"), mb.pop("mpc")
     assert ma == mb and ma["sensors"] == "realistic"
+
+
+@pytest.mark.parametrize("controller", ["pid", "pid-mpc"])
+def test_a_realistic_stretch_allocates_nothing_per_step(controller, monkeypatch):
+    """numba's allocator counted around every compiled call of a realistic flight: each call allocates the
+    same few times (its array arguments, whatever its length), so no physics or control step allocates (the
+    EKF's covariance prediction and fusions work in EC.workspace())."""
+    from numba.core.runtime import _nrt_python as nrt
+
+    from sitl.dynamics import flight_kernel
+
+    counted = []
+    inner = flight_kernel.fly_stretch
+
+    def counting(*args):
+        before = nrt.memsys_get_stats_alloc()
+        got = inner(*args)
+        counted.append((got[0] - args[0], nrt.memsys_get_stats_alloc() - before))
+        return got
+
+    monkeypatch.setattr(flight_kernel, "fly_stretch", counting)
+    was = nrt.memsys_stats_enabled()
+    nrt.memsys_enable_stats()
+    try:
+        sim, _ = _flight("numba", controller, 5, max_s=20.0)
+    finally:
+        if not was:
+            nrt.memsys_disable_stats()
+    assert sim._period_step.__self__.sensing
+    longest = max(n for n, _ in counted)
+    assert longest > 2000  # long stretches were flown
+    assert len({a for _, a in counted}) == 1, sorted(set(counted))[-5:]
 
 
 def test_short_pid_flight_on_realistic_sensing_equals_the_reference():

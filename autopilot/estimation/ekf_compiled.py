@@ -15,7 +15,9 @@ a validity flag about to change: events, messages, resets); the caller then hand
 Arrays (float64): ep (EP_N) parameters and constants, packed by `pack_params` with the reference's
 expressions; es (ES_N) the estimator's scalar state (`pack_state` / `unpack_state`); x, P and the history are
 EkfEstimator's own arrays, updated in place; rd (the reading): pos 0-2, vel 3-5, quat 6-9, euler 10-12,
-omega 13-15, accel 16-18, on_ground 19, t 20.
+omega 13-15, accel 16-18, on_ground 19, t 20. ew (`workspace()`): the covariance prediction's F (kept
+the identity but for the entries the prediction writes) and F P, and fuse_direct's gain and row, so that a step
+allocates nothing.
 """
 
 from __future__ import annotations
@@ -79,6 +81,14 @@ def pack_params(est) -> np.ndarray:
     return ep
 
 
+def workspace() -> np.ndarray:
+    """ew: [0] F (the identity; predict_covariance writes only its time-dependent entries), [1] F P, [2] rows 0
+    and 1 fuse_direct's gain and the row it subtracts."""
+    ew = np.zeros((3, 15, 15))
+    ew[0] = np.eye(15)
+    return ew
+
+
 def coverable(est) -> bool:
     """Whether `ekf_step` can stand for EkfEstimator.update now: aligned, GPS in use and passing its checks,
     all four validity flags true (and announced), no event pending."""
@@ -126,7 +136,7 @@ def reading_of(rd: np.ndarray, m: np.ndarray) -> SensorReading:
 
 # ---------------------------------------------------------------------------------------------- the step
 @njit(cache=True, inline="always")
-def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
+def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
     """EkfEstimator.update at t on the samples in m (the IMU's always, GPS / baro / mag where `got` says),
     then its reading into rd; 0, or 1 if the reference must take this step (see the module docstring)."""
     if got & GOT_GPS:  # EkfEstimator._gps_checks must pass (else: a reason, maybe a reset)
@@ -137,17 +147,17 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
         return 1
     es[S_T] = t
     es[S_TIMU] = m[M_IMU]
-    _predict(ep, es, x, P, hist, m)
+    _predict(ep, es, x, P, hist, m, ew)
     if got & GOT_MAG:
         es[S_TMAG] = m[M_MAG]
     if got & GOT_GPS:
-        _gps(ep, es, x, P, hist, m)
+        _gps(ep, es, x, P, hist, m, ew)
     if got & GOT_BARO:
-        _baro(ep, es, x, P, m)
+        _baro(ep, es, x, P, m, ew)
     if got & GOT_MAG:
         innov = heading_innovation(x, m[M_MAG + 1], m[M_MAG + 2], m[M_MAG + 3], ep[P_DECL])
         es[S_INNOV + 6] = innov
-        ratio = fuse_direct(x, P, 8, innov, ep[P_HEAD_R], ep[P_HDG_GATE])
+        ratio = fuse_direct(x, P, 8, innov, ep[P_HEAD_R], ep[P_HDG_GATE], ew[2])
         es[S_RATIO + 3] = ratio
         if ratio > 1.0:
             es[S_REJ + 3] += 1.0
@@ -160,7 +170,7 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd):
 
 
 @njit(cache=True, inline="always")
-def _predict(ep, es, x, P, hist, m):
+def _predict(ep, es, x, P, hist, m, ew):
     """EkfEstimator._predict."""
     fx, fy, fz = propagate_nominal(x, m[2], m[3], m[4], m[5], m[6], m[7], m[1], ep[P_G])
     es[S_FSUM] += fx
@@ -171,7 +181,7 @@ def _predict(ep, es, x, P, hist, m):
     if t - es[S_TPRED] >= E.FILTER_DT_S - 1e-9:
         n = es[S_FN]
         predict_covariance(x, P, es[S_FSUM] / n, es[S_FSUM + 1] / n, es[S_FSUM + 2] / n, t - es[S_TPRED],
-                           ep[P_QACC], ep[P_QGYR], ep[P_QBG], ep[P_QBA])
+                           ep[P_QACC], ep[P_QGYR], ep[P_QBG], ep[P_QBA], ew)
         es[S_TPRED] = t
         es[S_FSUM], es[S_FSUM + 1], es[S_FSUM + 2], es[S_FN] = 0.0, 0.0, 0.0, 0.0
     if t - es[S_HT] >= E.HIST_DT_S - 1e-9:
@@ -183,7 +193,7 @@ def _predict(ep, es, x, P, hist, m):
 
 
 @njit(cache=True)
-def _gps(ep, es, x, P, hist, m):
+def _gps(ep, es, x, P, hist, m, ew):
     """EkfEstimator._gps of a fix that passed its checks, GPS in use: position and velocity against the
     delayed state, each group fused only when every axis passes its gate."""
     g = M_GPS
@@ -211,27 +221,27 @@ def _gps(ep, es, x, P, hist, m):
     msv = sv2 if sv2 > msv else msv
     es[S_RATIO + 1], es[S_RATIO] = msp, msv
     if msv <= 1.0:
-        fuse_direct(x, P, 3, ive, rv, 1e9)
-        fuse_direct(x, P, 4, ivn, rv, 1e9)
-        fuse_direct(x, P, 5, ivu, rv, 1e9)
+        fuse_direct(x, P, 3, ive, rv, 1e9, ew[2])
+        fuse_direct(x, P, 4, ivn, rv, 1e9, ew[2])
+        fuse_direct(x, P, 5, ivu, rv, 1e9, ew[2])
         es[S_TVEL] = m[g]
     else:
         es[S_REJ + 1] += 1.0
     if msp <= 1.0:
-        fuse_direct(x, P, 0, ie, rp, 1e9)
-        fuse_direct(x, P, 1, inn, rp, 1e9)
+        fuse_direct(x, P, 0, ie, rp, 1e9, ew[2])
+        fuse_direct(x, P, 1, inn, rp, 1e9, ew[2])
         es[S_TPOS] = m[g]
     else:
         es[S_REJ] += 1.0
 
 
 @njit(cache=True)
-def _baro(ep, es, x, P, m):
+def _baro(ep, es, x, P, m, ew):
     """EkfEstimator._baro: height above the baro origin (ekf.pressure_altitude_m)."""
     h = ep[P_H_SCALE] * (1.0 - math.pow(m[M_BARO + 1] / ep[P_P_REF], ep[P_H_EXP])) - ep[P_BARO_ORIGIN]
     innov = h - x[2]
     es[S_INNOV + 5] = innov
-    ratio = fuse_direct(x, P, 2, innov, ep[P_BARO_R], ep[P_BARO_GATE])
+    ratio = fuse_direct(x, P, 2, innov, ep[P_BARO_R], ep[P_BARO_GATE], ew[2])
     es[S_RATIO + 2] = ratio
     if ratio <= 1.0:
         es[S_THGT] = m[M_BARO]
@@ -296,14 +306,14 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
 
 
 @njit(cache=True)
-def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba):
-    """ekf_core.predict_covariance: P <- F P F^T + Q (np.dot: the BLAS numpy's matmul calls)."""
+def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
+    """ekf_core.predict_covariance: P <- F P F^T + Q (np.dot: the BLAS numpy's matmul calls), into the workspace's
+    F and F P (no allocation)."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    R = np.empty((3, 3))
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
-    F = np.eye(15)
+    r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
+    r10, r11, r12 = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
+    r20, r21, r22 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    F = ew[0]  # the identity but for the entries below, each written at every call
     for i in range(3):
         F[i, 3 + i] = 0.0 + T  # F[0:3, 3:6] += np.eye(3) * T
     F[3, 7] = fz * T
@@ -313,10 +323,14 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba):
     F[5, 6] = fy * T
     F[5, 7] = -fx * T
     for i in range(3):
+        ri0, ri1, ri2 = (r00, r01, r02) if i == 0 else ((r10, r11, r12) if i == 1 else (r20, r21, r22))
         for j in range(3):
-            F[3 + i, 12 + j] = -R[i, j] * T
-            F[6 + i, 9 + j] = -R[i, j] * T
-    P[:, :] = np.dot(np.dot(F, P), F.T)
+            r = ri0 if j == 0 else (ri1 if j == 1 else ri2)
+            F[3 + i, 12 + j] = -r * T
+            F[6 + i, 9 + j] = -r * T
+    FP = ew[1]
+    np.dot(F, P, FP)
+    np.dot(FP, F.T, P)
     qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
     qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
     for i in range(3):
@@ -344,29 +358,28 @@ def inject(x, dx):
 
 
 @njit(cache=True)
-def fuse_direct(x, P, i, innov, r_var, gate):
-    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio."""
+def fuse_direct(x, P, i, innov, r_var, gate, kr):
+    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: rows 0 and 1 the
+    gain and P's row i before the update (the workspace's, no allocation)."""
     s = P[i, i] + r_var
     ratio = innov * innov / (gate * gate * s)
     if ratio > 1.0:
         return ratio
     n = P.shape[0]
-    k = np.empty(n)
-    row = np.empty(n)
     for a in range(n):
-        k[a] = P[a, i] / s
-        row[a] = P[i, a]
+        kr[0, a] = P[a, i] / s
+        kr[1, a] = P[i, a]
     for a in range(n):
         for b in range(n):
-            P[a, b] -= k[a] * row[b]
+            P[a, b] -= kr[0, a] * kr[1, b]
     for a in range(n):  # 0.5 (P + P^T): both halves get the same sum
         for b in range(a, n):
             v = 0.5 * (P[a, b] + P[b, a])
             P[a, b] = v
             P[b, a] = v
     for a in range(n):
-        k[a] = k[a] * innov
-    inject(x, k)
+        kr[0, a] = kr[0, a] * innov
+    inject(x, kr[0])
     return ratio
 
 

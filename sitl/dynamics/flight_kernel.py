@@ -121,6 +121,7 @@ class FlightKernel:
         self.gq, self.nk = np.zeros((SC.RING_N, SC.GQ_N)), np.zeros(4, dtype=np.int64)
         self.snap, self.snap_nk, self.snap_p = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64), np.zeros((15, 15))
         self.sp, self.ep = np.zeros(SC.SP_N), np.zeros(EC.EP_N)
+        self.ew = EC.workspace()  # the EKF's scratch arrays (a step allocates nothing)
         self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
         self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (placeholders: warm-up, ideal sensing)
         self.sgeo = self.geo
@@ -154,7 +155,7 @@ class FlightKernel:
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
-                self.es, x, P, hist, self.snap, self.snap_nk, self.snap_p)
+                self.es, x, P, hist, self.snap, self.snap_nk, self.snap_p, self.ew)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params

@@ -148,7 +148,8 @@ def _solved(mem, sl, sv, status, elapsed_s):
 @njit(cache=True, nogil=True)  # (no Python object inside: a worker's event loop runs beside it)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
-                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, qpd, ws, pid_i, sl,
+                n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, ew, qpd, ws, pid_i,
+                sl,
                 sv, disarmed):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
@@ -185,7 +186,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, False)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
-                if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd) != 0:
+                if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd, ew) != 0:
                     reason = EXIT_SENSING
                     break
             else:
