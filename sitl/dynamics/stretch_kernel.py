@@ -17,6 +17,7 @@ from autopilot.control import wall_clock as _wall_clock
 from autopilot.control.compiled import PS_N
 from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
+from autopilot.estimation.ekf import FILTER_DT_S as EFILTER_DT_S
 from sitl import battery as _battery
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics import kernels as _kernels
@@ -101,10 +102,10 @@ def _swap(snap, o, v, back):
 
 
 @njit(cache=True, inline="always")
-def _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, back):
+def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back):
     """The state one control step's sensing and estimation can change (the history row it may write next) into
-    the snapshot, or (back) the snapshot into the state. Array by array, element by element: no tuple of
-    arrays or row views, which numba reference-counts."""
+    the snapshot, or (back) the snapshot into the state; the covariance apart (_snapshot_p). Array by array,
+    element by element: no tuple of arrays or row views, which numba reference-counts."""
     o = _swap(snap, 0, ss, back)
     o = _swap(snap, o, last, back)
     o = _swap(snap, o, es, back)
@@ -121,6 +122,12 @@ def _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, back):
             nk[i] = snap_nk[i]
         else:
             snap_nk[i] = nk[i]
+
+
+@njit(cache=True, inline="always")
+def _snapshot_p(P, snap_p, back):
+    """The covariance into its snapshot, or back: only at a step whose estimation may change it (a covariance
+    prediction due, or a GPS, baro or mag sample to fuse; ekf_compiled.ekf_step changes P nowhere else)."""
     n = P.shape[0]
     for i in range(n):
         for j in range(n):
@@ -163,6 +170,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     k = k0
     ns = 0
     sensed = -1
+    p_saved = False  # whether the last sensed step saved the covariance (it may change P)
     reason = EXIT_WINDOW
     want = ck[13] != 0.0
     # the next control and sample steps (k % ctrl_div == 0, k % sample_div == 0) counted, not divided for
@@ -183,9 +191,12 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 if SC.sense_blocked(sp, ss, nk, gq, tc, n_imu, n_gps, n_baro, n_mag):
                     reason = EXIT_NOISE  # more normals than drawn ahead (or a ring slot): the reference's step
                     break
-                _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, False)
+                _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
+                p_saved = got != 0 or last[EC.M_IMU] - es[EC.S_TPRED] >= EFILTER_DT_S - 1e-9
+                if p_saved:
+                    _snapshot_p(P, snap_p, False)
                 if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd, ew) != 0:
                     reason = EXIT_SENSING
                     break
@@ -341,7 +352,9 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             break
     if sensed == k:  # stopped after this step's sensing, before its control
         if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
-            _snapshot(ss, last, es, x, rd, hist, nk, P, snap, snap_nk, snap_p, True)
+            _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, True)
+            if p_saved:
+                _snapshot_p(P, snap_p, True)
             sensed = -1
         # else the reference takes it from its control on, on this reading (Simulation.presensed)
     return k, ns, reason, sensed == k
