@@ -83,7 +83,8 @@ def pack_params(est) -> np.ndarray:
 
 def workspace() -> np.ndarray:
     """ew: [0] F (the identity; predict_covariance writes only its time-dependent entries), [1] F P, [2] rows 0
-    and 1 fuse_direct's gain and the row it subtracts."""
+    and 1 fuse_direct's gain and the row it subtracts; row 2 of [2] is the flight kernel's mixer scratch
+    (sitl/dynamics/stretch_kernel.py allocates nothing: it runs without numba's reference counting)."""
     ew = np.zeros((3, 15, 15))
     ew[0] = np.eye(15)
     return ew
@@ -305,7 +306,7 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
     return awx, awy, awz
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # (np.dot: reference counted even inside the flight kernel)
 def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
     """ekf_core.predict_covariance: P <- F P F^T + Q (np.dot: the BLAS numpy's matmul calls), into the workspace's
     F and F P (no allocation)."""

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 from autopilot import battery_compiled as BC
@@ -152,7 +151,11 @@ def _solved(mem, sl, sv, status, elapsed_s):
     sl[3] = mem[mc.ITERS]
 
 
-@njit(cache=True, nogil=True)  # (no Python object inside: a worker's event loop runs beside it)
+# nogil: no Python object inside (a worker's event loop runs beside it). _nrt=False: compiled without numba's
+# reference counting (atomic increments and decrements around every array an inlined callee binds, 15-25 % of a
+# stretch under perf); nothing here allocates (the EKF and the mixer work in EC.workspace()), and the callees
+# that are not inlined count references on their own
+@njit(cache=True, nogil=True, _nrt=False)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, ew, qpd, ws, pid_i,
@@ -166,7 +169,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
     where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
-    f = np.empty(4)
+    f = ew[2, 2]  # the mixer's 4 scratch numbers (the EKF workspace's spare row: nothing allocated)
     k = k0
     ns = 0
     sensed = -1
