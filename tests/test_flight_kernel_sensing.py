@@ -3,15 +3,15 @@ sitl/dynamics/flight_kernel.py) against the readable reference (SensorSuite + Ek
 the tolerance is zero, bit for bit. The compiled sensor step draws the models' noise rows and gives their samples
 and state; the compiled EKF step gives EkfEstimator.update's state, covariance, history, ratios, innovations and
 reading on random samples (gated and rejected fixes included); its pieces (pymap3d's geodetic2enu, math.remainder,
-F P F^T through numba's BLAS) equal theirs; whole Table IV flights (pid, pid-mpc with MPC_QP_SOLVER 1) on the
+F P F^T written out on F's entries) equal theirs; whole Table IV flights (pid, pid-mpc with MPC_QP_SOLVER 1) on the
 numba core equal the python core's sample for sample, every field (the estimate and the raw samples included),
 with the same events, and the kernel flies most of their steps; `sitl fly --log`'s MAVLink telemetry between
 stretches is the reference's message for message; flights with a GPS fault, with GPS checks failing mid-flight
 (the kernel hands those steps to the reference), and with failsafe thresholds and a motor fault (the kernel
 stops after the reading) equal it too.
 
-The covariance prediction's F P F^T goes through np.dot in numba (scipy's BLAS) and through numpy's matmul in
-the reference; `test_covariance_prediction_equals_numpy_matmul` checks that the two agree bit for bit here.
+The covariance prediction writes F P F^T out on F's few entries, the same sums in the same order in both; the
+product is also held to the dense F @ P @ F.T to rounding.
 """
 
 from __future__ import annotations
@@ -145,23 +145,33 @@ def test_remainder_equals_math_remainder():
             x, 2.0 * math.pi))
 
 
-def test_covariance_prediction_equals_numpy_matmul():
-    """ekf_core.predict_covariance (numpy's F @ P @ F.T) and the compiled one (np.dot in numba) on random states
-    and covariances: the same bits."""
+def test_covariance_prediction_is_f_p_ft_and_the_compiled_one_equals_it():
+    """ekf_core.predict_covariance against its definition (the dense F @ P @ F.T + Q, F = I + E, to rounding), and
+    the compiled one against ekf_core (the same bits) on random states and covariances, one workspace for all."""
     rng = np.random.default_rng(4)
-    ew = EC.workspace()  # one workspace for every call, as in a flight: F keeps its identity part
+    ew = EC.workspace()
     for _ in range(500):
         x, _ = core.new_state()
         x[6:10] = euler_to_quat(*rng.standard_normal(3))
         a = rng.standard_normal((15, 15))
         pa = a @ a.T
-        pb = pa.copy()
+        pb, p0 = pa.copy(), pa.copy()
         f = rng.standard_normal(3) * 5.0
         T = float(rng.uniform(0.009, 0.02))
         q = rng.uniform(1e-4, 0.5, 4).tolist()
         core.predict_covariance(x, pa, f, T, *q)
         EC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q, ew)
         assert np.array_equal(pa, pb)
+        F = np.eye(15)
+        F[0:3, 3:6] += np.eye(3) * T
+        F[3, 7], F[3, 8], F[4, 6], F[4, 8], F[5, 6], F[5, 7] = f[2] * T, -f[1] * T, -f[2] * T, f[0] * T, f[1] * T, \
+            -f[0] * T
+        R = core.quat_to_rot(x)
+        F[3:6, 12:15] = -R * T
+        F[6:9, 9:12] = -R * T
+        dense = F @ p0 @ F.T + np.diag([0.0] * 3 + [q[0] ** 2 * T] * 3 + [q[1] ** 2 * T] * 3 + [q[2] ** 2 * T] * 3
+                                       + [q[3] ** 2 * T] * 3)
+        np.testing.assert_allclose(pa, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
 
 
 def _ready_estimator():

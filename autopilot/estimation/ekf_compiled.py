@@ -2,7 +2,7 @@
 `EkfEstimator.update` (autopilot/estimation/ekf.py) of an aligned estimator using GPS, with the maths of
 autopilot/estimation/ekf_core.py (`propagate_nominal`, `predict_covariance`, `fuse_direct`, `inject`,
 `heading_innovation`) in its arithmetic order: the strapdown step every IMU sample, the covariance prediction
-every FILTER_DT_S (F P F^T by np.dot, the BLAS numpy's `@` calls), the state history, GPS position and velocity
+every FILTER_DT_S (F P F^T written out on F's entries), the state history, GPS position and velocity
 fused against the delayed state with the all-axes gate rule, baro height and magnetic heading; then
 `EkfEstimator._output`'s reading. `to_enu` is pymap3d.geodetic2enu's closed form (geodetic2ecef, then
 uvw2enu) in pymap3d's order, as LocalFrame.to_enu calls it.
@@ -15,9 +15,8 @@ a validity flag about to change: events, messages, resets); the caller then hand
 Arrays (float64): ep (EP_N) parameters and constants, packed by `pack_params` with the reference's
 expressions; es (ES_N) the estimator's scalar state (`pack_state` / `unpack_state`); x, P and the history are
 EkfEstimator's own arrays, updated in place; rd (the reading): pos 0-2, vel 3-5, quat 6-9, euler 10-12,
-omega 13-15, accel 16-18, on_ground 19, t 20. ew (`workspace()`): the covariance prediction's F (kept
-the identity but for the entries the prediction writes) and F P, and fuse_direct's gain and row, so that a step
-allocates nothing.
+omega 13-15, accel 16-18, on_ground 19, t 20. ew (`workspace()`): the covariance prediction's F P and
+fuse_direct's gain and row, so that a step allocates nothing.
 """
 
 from __future__ import annotations
@@ -82,12 +81,10 @@ def pack_params(est) -> np.ndarray:
 
 
 def workspace() -> np.ndarray:
-    """ew: [0] F (the identity; predict_covariance writes only its time-dependent entries), [1] F P, [2] rows 0
-    and 1 fuse_direct's gain and the row it subtracts; row 2 of [2] is the flight kernel's mixer scratch
-    (sitl/dynamics/stretch_kernel.py allocates nothing: it runs without numba's reference counting)."""
-    ew = np.zeros((3, 15, 15))
-    ew[0] = np.eye(15)
-    return ew
+    """ew: [0] the covariance prediction's F P, [1] rows 0 and 1 fuse_direct's gain and the row it subtracts;
+    row 2 of [1] is the flight kernel's mixer scratch (sitl/dynamics/stretch_kernel.py allocates nothing: it
+    runs without numba's reference counting)."""
+    return np.zeros((2, 15, 15))
 
 
 def coverable(est) -> bool:
@@ -158,7 +155,7 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
     if got & GOT_MAG:
         innov = heading_innovation(x, m[M_MAG + 1], m[M_MAG + 2], m[M_MAG + 3], ep[P_DECL])
         es[S_INNOV + 6] = innov
-        ratio = fuse_direct(x, P, 8, innov, ep[P_HEAD_R], ep[P_HDG_GATE], ew[2])
+        ratio = fuse_direct(x, P, 8, innov, ep[P_HEAD_R], ep[P_HDG_GATE], ew[1])
         es[S_RATIO + 3] = ratio
         if ratio > 1.0:
             es[S_REJ + 3] += 1.0
@@ -222,15 +219,15 @@ def _gps(ep, es, x, P, hist, m, ew):
     msv = sv2 if sv2 > msv else msv
     es[S_RATIO + 1], es[S_RATIO] = msp, msv
     if msv <= 1.0:
-        fuse_direct(x, P, 3, ive, rv, 1e9, ew[2])
-        fuse_direct(x, P, 4, ivn, rv, 1e9, ew[2])
-        fuse_direct(x, P, 5, ivu, rv, 1e9, ew[2])
+        fuse_direct(x, P, 3, ive, rv, 1e9, ew[1])
+        fuse_direct(x, P, 4, ivn, rv, 1e9, ew[1])
+        fuse_direct(x, P, 5, ivu, rv, 1e9, ew[1])
         es[S_TVEL] = m[g]
     else:
         es[S_REJ + 1] += 1.0
     if msp <= 1.0:
-        fuse_direct(x, P, 0, ie, rp, 1e9, ew[2])
-        fuse_direct(x, P, 1, inn, rp, 1e9, ew[2])
+        fuse_direct(x, P, 0, ie, rp, 1e9, ew[1])
+        fuse_direct(x, P, 1, inn, rp, 1e9, ew[1])
         es[S_TPOS] = m[g]
     else:
         es[S_REJ] += 1.0
@@ -242,7 +239,7 @@ def _baro(ep, es, x, P, m, ew):
     h = ep[P_H_SCALE] * (1.0 - math.pow(m[M_BARO + 1] / ep[P_P_REF], ep[P_H_EXP])) - ep[P_BARO_ORIGIN]
     innov = h - x[2]
     es[S_INNOV + 5] = innov
-    ratio = fuse_direct(x, P, 2, innov, ep[P_BARO_R], ep[P_BARO_GATE], ew[2])
+    ratio = fuse_direct(x, P, 2, innov, ep[P_BARO_R], ep[P_BARO_GATE], ew[1])
     es[S_RATIO + 2] = ratio
     if ratio <= 1.0:
         es[S_THGT] = m[M_BARO]
@@ -306,32 +303,40 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
     return awx, awy, awz
 
 
-@njit(cache=True, _nrt=True)  # (np.dot: reference counted even inside the flight kernel)
+@njit(cache=True)
 def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
-    """ekf_core.predict_covariance: P <- F P F^T + Q (np.dot: the BLAS numpy's matmul calls), into the workspace's
-    F and F P (no allocation)."""
+    """ekf_core.predict_covariance: P <- F P F^T + Q on F's few entries, the same sums in the same order; F P in
+    the workspace (no allocation)."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    r00, r01, r02 = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)
-    r10, r11, r12 = 2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)
-    r20, r21, r22 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)
-    F = ew[0]  # the identity but for the entries below, each written at every call
-    for i in range(3):
-        F[i, 3 + i] = 0.0 + T  # F[0:3, 3:6] += np.eye(3) * T
-    F[3, 7] = fz * T
-    F[3, 8] = -fy * T
-    F[4, 6] = -fz * T
-    F[4, 8] = fx * T
-    F[5, 6] = fy * T
-    F[5, 7] = -fx * T
-    for i in range(3):
-        ri0, ri1, ri2 = (r00, r01, r02) if i == 0 else ((r10, r11, r12) if i == 1 else (r20, r21, r22))
-        for j in range(3):
-            r = ri0 if j == 0 else (ri1 if j == 1 else ri2)
-            F[3 + i, 12 + j] = -r * T
-            F[6 + i, 9 + j] = -r * T
-    FP = ew[1]
-    np.dot(F, P, FP)
-    np.dot(FP, F.T, P)
+    # -R T, R as ekf_core.quat_to_rot
+    a00, a01, a02 = -(1 - 2 * (qy * qy + qz * qz)) * T, -(2 * (qx * qy - qw * qz)) * T, -(2 * (qx * qz + qw * qy)) * T
+    a10, a11, a12 = -(2 * (qx * qy + qw * qz)) * T, -(1 - 2 * (qx * qx + qz * qz)) * T, -(2 * (qy * qz - qw * qx)) * T
+    a20, a21, a22 = -(2 * (qx * qz - qw * qy)) * T, -(2 * (qy * qz + qw * qx)) * T, -(1 - 2 * (qx * qx + qy * qy)) * T
+    s37, s38, s46, s48, s56, s57 = fz * T, -fy * T, -fz * T, fx * T, fy * T, -fx * T
+    FP = ew[0]
+    n = P.shape[0]
+    for j in range(n):
+        for i in range(3):
+            FP[i, j] = P[i, j] + T * P[3 + i, j]
+        FP[3, j] = P[3, j] + s37 * P[7, j] + s38 * P[8, j] + a00 * P[12, j] + a01 * P[13, j] + a02 * P[14, j]
+        FP[4, j] = P[4, j] + s46 * P[6, j] + s48 * P[8, j] + a10 * P[12, j] + a11 * P[13, j] + a12 * P[14, j]
+        FP[5, j] = P[5, j] + s56 * P[6, j] + s57 * P[7, j] + a20 * P[12, j] + a21 * P[13, j] + a22 * P[14, j]
+        FP[6, j] = P[6, j] + a00 * P[9, j] + a01 * P[10, j] + a02 * P[11, j]
+        FP[7, j] = P[7, j] + a10 * P[9, j] + a11 * P[10, j] + a12 * P[11, j]
+        FP[8, j] = P[8, j] + a20 * P[9, j] + a21 * P[10, j] + a22 * P[11, j]
+        for i in range(9, n):
+            FP[i, j] = P[i, j]
+    for r in range(n):
+        for i in range(3):
+            P[r, i] = FP[r, i] + T * FP[r, 3 + i]
+        P[r, 3] = FP[r, 3] + s37 * FP[r, 7] + s38 * FP[r, 8] + a00 * FP[r, 12] + a01 * FP[r, 13] + a02 * FP[r, 14]
+        P[r, 4] = FP[r, 4] + s46 * FP[r, 6] + s48 * FP[r, 8] + a10 * FP[r, 12] + a11 * FP[r, 13] + a12 * FP[r, 14]
+        P[r, 5] = FP[r, 5] + s56 * FP[r, 6] + s57 * FP[r, 7] + a20 * FP[r, 12] + a21 * FP[r, 13] + a22 * FP[r, 14]
+        P[r, 6] = FP[r, 6] + a00 * FP[r, 9] + a01 * FP[r, 10] + a02 * FP[r, 11]
+        P[r, 7] = FP[r, 7] + a10 * FP[r, 9] + a11 * FP[r, 10] + a12 * FP[r, 11]
+        P[r, 8] = FP[r, 8] + a20 * FP[r, 9] + a21 * FP[r, 10] + a22 * FP[r, 11]
+        for i in range(9, n):
+            P[r, i] = FP[r, i]
     qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
     qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
     for i in range(3):

@@ -8,7 +8,8 @@ q_true = exp(dtheta) (x) q), db_g, db_a; covariance P (15 x 15).
   v <- v + (R (a_m - b_a) + g) dt, p <- p + v dt), at IMU rate.
 - `predict_covariance` advances P over an accumulated interval T with the linearised error dynamics
   dp' = dv, dv' = -[R a]x dtheta - R db_a, dtheta' = -R db_g, biases random walks; P <- F P F^T + Q with
-  F = I + A T. PX4's EKF2 does the same at its 100 Hz filter rate.
+  F = I + A T (the product written out on F's few entries). PX4's EKF2 does the same at its 100 Hz filter
+  rate.
 - `fuse_direct` is a sequential scalar update for a measurement of one error-state element (GPS position
   and velocity, baro height, heading: all are direct here): innovation gate on the test ratio
   r^2 / (gate^2 S), PX4's definition, and the correction injected into x at once (error reset to zero).
@@ -73,21 +74,32 @@ def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float,
 def predict_covariance(x: np.ndarray, P: np.ndarray, f_world: np.ndarray, T: float, q_acc: float,
                        q_gyr: float, q_bg: float, q_ba: float) -> None:
     """P <- F P F^T + Q over T seconds; f_world is the mean world-frame specific force over T.
-    q_*: noise standard deviations (EKF2_ACC_NOISE, EKF2_GYR_NOISE, EKF2_GYR_B_NOISE, EKF2_ACC_B_NOISE)."""
+    q_*: noise standard deviations (EKF2_ACC_NOISE, EKF2_GYR_NOISE, EKF2_GYR_B_NOISE, EKF2_ACC_B_NOISE).
+
+    F = I + E with E's only entries: dp/dv = T I, dv/dtheta = -[f]x T (s_ij below), dv/db_a = dtheta/db_g = -R T
+    (a_ij). F P and then (F P) F^T are written out on those entries, rows then columns, each sum left to right
+    (about a tenth of the dense product's arithmetic); the compiled twin (ekf_compiled.predict_covariance)
+    writes the same sums in the same order, so the two agree bit for bit."""
     R = quat_to_rot(x)
-    F = np.eye(N_DX)
-    F[0:3, 3:6] += np.eye(3) * T
     fx, fy, fz = f_world[0], f_world[1], f_world[2]
-    # -[f]x T
-    F[3, 7] = fz * T
-    F[3, 8] = -fy * T
-    F[4, 6] = -fz * T
-    F[4, 8] = fx * T
-    F[5, 6] = fy * T
-    F[5, 7] = -fx * T
-    F[3:6, 12:15] = -R * T
-    F[6:9, 9:12] = -R * T
-    P[:, :] = F @ P @ F.T
+    s37, s38, s46, s48, s56, s57 = fz * T, -fy * T, -fz * T, fx * T, fy * T, -fx * T  # -[f]x T
+    A = -R * T
+    FP = P.copy()  # rows 9-14 of F are the identity's
+    FP[0:3] = P[0:3] + T * P[3:6]
+    FP[3] = P[3] + s37 * P[7] + s38 * P[8] + A[0, 0] * P[12] + A[0, 1] * P[13] + A[0, 2] * P[14]
+    FP[4] = P[4] + s46 * P[6] + s48 * P[8] + A[1, 0] * P[12] + A[1, 1] * P[13] + A[1, 2] * P[14]
+    FP[5] = P[5] + s56 * P[6] + s57 * P[7] + A[2, 0] * P[12] + A[2, 1] * P[13] + A[2, 2] * P[14]
+    FP[6:9] = P[6:9] + A[:, 0:1] * P[9] + A[:, 1:2] * P[10] + A[:, 2:3] * P[11]
+    out = FP.copy()  # (F P) F^T: the same entries on the columns
+    out[:, 0:3] = FP[:, 0:3] + T * FP[:, 3:6]
+    out[:, 3] = FP[:, 3] + s37 * FP[:, 7] + s38 * FP[:, 8] + A[0, 0] * FP[:, 12] + A[0, 1] * FP[:, 13] \
+        + A[0, 2] * FP[:, 14]
+    out[:, 4] = FP[:, 4] + s46 * FP[:, 6] + s48 * FP[:, 8] + A[1, 0] * FP[:, 12] + A[1, 1] * FP[:, 13] \
+        + A[1, 2] * FP[:, 14]
+    out[:, 5] = FP[:, 5] + s56 * FP[:, 6] + s57 * FP[:, 7] + A[2, 0] * FP[:, 12] + A[2, 1] * FP[:, 13] \
+        + A[2, 2] * FP[:, 14]
+    out[:, 6:9] = FP[:, 6:9] + A[:, 0] * FP[:, 9:10] + A[:, 1] * FP[:, 10:11] + A[:, 2] * FP[:, 11:12]
+    P[:, :] = out
     qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
     qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
     for i in range(3):

@@ -169,7 +169,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
     where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
-    f = ew[2, 2]  # the mixer's 4 scratch numbers (the EKF workspace's spare row: nothing allocated)
+    f = ew[1, 2]  # the mixer's 4 scratch numbers (the EKF workspace's spare row: nothing allocated)
     k = k0
     ns = 0
     sensed = -1
