@@ -106,14 +106,17 @@ def test_gps_off_via_mavsdk_failure_plugin_matches_the_headless_injection(vehicl
     log = read_log(str(v.log_path), topics={"/events"})
     origin = _marks_origin(log)
     events = [(m.log_time_ns * 1e-9 - origin, m.data.message) for m in log.messages("/events")]
-    t_arm = next(t for t, text in events if text == "armed")
-    t_mission = next(t for t, text in events if text == "mode: MISSION" and t >= t_arm)
-    linked = _marks([e for e in events if e[0] >= t_arm])
+    linked = _marks([e for e in events if e[0] >= next(t for t, text in events if text == "armed")])
 
-    # the same plan, seed and fault headless, armed, started and injected at the linked vehicle's sim times
-    # (the injection on the physics step the log's time rounds to: the log's float seconds can land a hair
-    # after it, and the headless fault then acted one control period later than the linked one)
-    t_fault = round(linked[0] / SimConfig.dt_s) * SimConfig.dt_s
+    # the same plan, seed and fault headless, armed, started and injected at the linked vehicle's sim times,
+    # each on the physics step the log's time rounds to: the log's float seconds land up to ~1e-6 s off it, and
+    # a time a hair past a step armed, started or injected the headless flight one step later than the linked one
+    def on_step(t: float) -> float:
+        return round(t / SimConfig.dt_s) * SimConfig.dt_s
+
+    t_arm = on_step(next(t for t, text in events if text == "armed"))
+    t_mission = on_step(next(t for t, text in events if text == "mode: MISSION" and t >= t_arm - 1e-3))
+    t_fault = on_step(linked[0])
     sim = Simulation(SimConfig(mission=load_mission(str(PLAN)), controller="pid", sensors="realistic",
                                params={"CTRL_TYPE": 0}, faults=[FaultSpec(t_fault, UNITS["gps"], TYPES["off"])]))
     _step_to(sim, t_arm)
