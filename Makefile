@@ -36,7 +36,7 @@ warm:
 	@# the kernels the flight inlines but the equality tests also call on their own (the mixer, the PID, the
 	@# guidance sample, the sensors' and the EKF's steps, mpc_step): compiled here once, not in the suite
 	@$(BIN)/python -m pytest -q -n 0 -p no:cacheprovider tests/test_flight_kernel.py tests/test_flight_kernel_sensing.py \
-	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step" >/dev/null
+	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step or covariance" >/dev/null
 
 # Debian's chromium for tests/test_report_browser.py, installed with the rest of the set-up (as root, with
 # apt-get, only when absent) so that `make test` does not spend its first half-minute in apt-get; the test's
