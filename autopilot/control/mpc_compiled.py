@@ -247,7 +247,7 @@ def fill_theta(theta, mem, cfg, sens, ref, pid_i, stage: int, u) -> None:
         theta[39 + i] = j[i]
 
 
-@njit(cache=True, _nrt=True)  # (np.dot: reference counted even inside the flight kernel)
+@njit(cache=True, _nrt=True)  # (np.dot needs numba's runtime; unsaid, the flight kernel's _nrt=False is inherited)
 def qp_vectors(qpd, theta, q, lo, hi, bounds) -> None:
     """MpcQp.vectors_theta: q = Q theta, the moving bounds B theta into the tilt and thrust rows."""
     Q, B, _, _, lo0, hi0, _, _, scal = qpd
@@ -265,7 +265,7 @@ def qp_vectors(qpd, theta, q, lo, hi, bounds) -> None:
         hi[nb + nt + i] = scal[4] - fz
 
 
-@njit(cache=True, _nrt=True)  # (np.dot: reference counted even inside the flight kernel)
+@njit(cache=True, _nrt=True)  # (np.dot needs numba's runtime; unsaid, the flight kernel's _nrt=False is inherited)
 def qp_solve(qpd, ws) -> tuple[int, int]:
     """The exact unconstrained minimiser if it satisfies every row (exact comparisons), else the dual
     active-set solution from it. Returns (status, iterations); the solution is in ws[4]."""

@@ -16,7 +16,7 @@ from autopilot.control import wall_clock as _wall_clock
 from autopilot.control.compiled import PS_N
 from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
-from autopilot.estimation.ekf import FILTER_DT_S as EFILTER_DT_S
+from autopilot.estimation.ekf import FILTER_DT_S as EKF_FILTER_DT_S
 from sitl import battery as _battery
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics import kernels as _kernels
@@ -104,7 +104,7 @@ def _swap(snap, o, v, back):
 def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back):
     """The state one control step's sensing and estimation can change (the history row it may write next) into
     the snapshot, or (back) the snapshot into the state; the covariance apart (_snapshot_p). Array by array,
-    element by element: no tuple of arrays or row views, which numba reference-counts."""
+    element by element."""
     o = _swap(snap, 0, ss, back)
     o = _swap(snap, o, last, back)
     o = _swap(snap, o, es, back)
@@ -152,15 +152,14 @@ def _solved(mem, sl, sv, status, elapsed_s):
 
 
 # nogil: no Python object inside (a worker's event loop runs beside it). _nrt=False: compiled without numba's
-# reference counting (atomic increments and decrements around every array an inlined callee binds, 15-25 % of a
+# reference counting (atomic increments and decrements around every array an inlined callee binds, 8-15 % of a
 # stretch under perf); nothing here allocates (the EKF and the mixer work in EC.workspace()), and the callees
 # that are not inlined count references on their own
 @njit(cache=True, nogil=True, _nrt=False)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, ew, qpd, ws, pid_i,
-                sl,
-                sv, disarmed):
+                sl, sv, disarmed):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
@@ -197,7 +196,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
-                p_saved = got != 0 or last[EC.M_IMU] - es[EC.S_TPRED] >= EFILTER_DT_S - 1e-9
+                p_saved = got != 0 or last[EC.M_IMU] - es[EC.S_TPRED] >= EKF_FILTER_DT_S - 1e-9
                 if p_saved:
                     _snapshot_p(P, snap_p, False)
                 if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd, ew) != 0:
