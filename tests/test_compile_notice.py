@@ -3,6 +3,7 @@ numba cache the flight kernel is not cached and `sitl fly` prints the notice on 
 
 from __future__ import annotations
 
+import os
 import select
 import subprocess
 import sys
@@ -33,6 +34,4 @@ def test_a_cold_sitl_fly_says_it_compiles_first(tmp_path):
 
 
 def _env() -> dict:
-    import os
-
     return {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}

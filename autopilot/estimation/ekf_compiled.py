@@ -81,9 +81,7 @@ def pack_params(est) -> np.ndarray:
 
 
 def workspace() -> np.ndarray:
-    """ew: [0] the covariance prediction's F P, [1] rows 0 and 1 fuse_direct's gain and the row it subtracts;
-    row 2 of [1] is the flight kernel's mixer scratch (sitl/dynamics/stretch_kernel.py allocates nothing: it
-    runs without numba's reference counting)."""
+    """ew: [0] the covariance prediction's F P, [1] rows 0 and 1 fuse_direct's gain and the row it subtracts."""
     return np.zeros((2, 15, 15))
 
 

@@ -114,6 +114,7 @@ class FlightKernel:
                        (z1, z1, z1, z1, z1, z1, z2, z2, z1, z1, z1, z1, np.zeros(1, dtype=np.int64),
                         np.zeros(1, dtype=np.int8), np.zeros(1, dtype=np.int8), z1))
         self.pid_i, self.sl, self.sv = np.zeros(4), np.zeros(SL_N), np.zeros((SV_N, 4))
+        self.mix_f = np.zeros(4)  # the mixer's scratch (the kernel allocates nothing)
         self._stop_k = -1  # the step at which the last stretch stopped for an MPC solve or after its sensing
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
         self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
@@ -151,7 +152,7 @@ class FlightKernel:
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
                     KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
-                    self.pid_i, self.sl, self.sv, 0)
+                    self.pid_i, self.mix_f, self.sl, self.sv, 0)
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
@@ -291,7 +292,7 @@ class FlightKernel:
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                             self.rd, self.ref, bw, bm, ck, winds, self.wind_last, smp,
                                             self.geo, kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
-                                            self.pid_i, sl, self.sv, int(disarmed))
+                                            self.pid_i, self.mix_f, sl, self.sv, int(disarmed))
         self.last_reason = reason
         self.exits[reason] += 1
         if kind == KIND_MPC and sl[6] > 0:

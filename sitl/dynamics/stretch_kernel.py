@@ -153,13 +153,13 @@ def _solved(mem, sl, sv, status, elapsed_s):
 
 # nogil: no Python object inside (a worker's event loop runs beside it). _nrt=False: compiled without numba's
 # reference counting (atomic increments and decrements around every array an inlined callee binds, 8-15 % of a
-# stretch under perf); nothing here allocates (the EKF and the mixer work in EC.workspace()), and the callees
+# stretch under perf); nothing here allocates (the EKF works in EC.workspace(), the mixer in mix_f), and the callees
 # that are not inlined count references on their own
 @njit(cache=True, nogil=True, _nrt=False)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
                 ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, ew, qpd, ws, pid_i,
-                sl, sv, disarmed):
+                mix_f, sl, sv, disarmed):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
@@ -168,7 +168,6 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
     where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
-    f = ew[1, 2]  # the mixer's 4 scratch numbers (the EKF workspace's spare row: nothing allocated)
     k = k0
     ns = 0
     sensed = -1
@@ -287,7 +286,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                                    grounded)
                 dx, dy, dz, dr = mem[mc.DELTA], mem[mc.DELTA + 1], mem[mc.DELTA + 2], mem[mc.DELTA + 3]
                 yaw_rate = ref[10] + dr if dr != 0.0 else ref[10]
-                C.pid_from_acceleration(pp, ps, rd, ref, ax + dx, ay + dy, az + dz, yaw_rate, ctrl_dt, grounded, f,
+                C.pid_from_acceleration(pp, ps, rd, ref, ax + dx, ay + dy, az + dz, yaw_rate, ctrl_dt, grounded, mix_f,
                                         ctl)
                 for i in range(4):
                     mem[mc.CMD + i] = ctl[i]
@@ -298,7 +297,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 ck[23] = 0.0
                 ck[26] = 0.0
             else:
-                C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, f, ctl)
+                C.pid_update(pp, ps, rd, ref, ctrl_dt, grounded, mix_f, ctl)
                 ck[23] = 0.0
             ck[12] = t
         if k == next_sample:
