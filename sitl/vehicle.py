@@ -32,7 +32,10 @@ from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
 LINK_LABELS = {14540: "MAVSDK", 14550: "QGC"}
-TICK_S = 0.004  # wall period of the loop when nothing arrives
+# wall period of the loop when nothing arrives and no stream falls due (a datagram wakes it at once; the streams'
+# deadlines, at most telemetry.WALL_RATE_CAP_HZ each, wake it as they fall due). Each pass steps the physics and
+# costs a compiled stretch's hand-over: 4 ms kept an idle vehicle at 15 % of a core at --speed 1 (6 % at 20 ms)
+TICK_S = 0.02
 MAX_CHUNK_WALL_S = 0.02  # at most this much wall time of physics between two polls of the links
 MAX_DEBT_S = 0.5  # sim seconds of lag forgiven (re-based) when the CPU cannot keep up
 STALL_WALL_S = 1.0  # a pass of the loop this late means the process was stopped: resynchronise and report
