@@ -24,14 +24,23 @@ MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"
 def session(tmp_path_factory):
     d = tmp_path_factory.mktemp("tlog")
     mcap, tlog = d / "rec.mcap", d / "rec.tlog"
-    with vehicle(speed=10, controller="pid", core="python") as v:
+    with vehicle(speed=10, controller="pid", core="python", log_path=d / "vehicle.mcap") as v:
         r = subprocess.run([sys.executable, "-m", "gcs_scripts.cli", "record", str(mcap), "--tlog", str(tlog),
                             "--duration", "3", "--url", v.mavsdk_url], cwd=ROOT, capture_output=True, text=True,
                            timeout=90)
     assert r.returncode == 0, r.stderr
     log = read_log(str(mcap))
     mav = {t: m for t, m in log.topics.items() if t.startswith("/mavlink/in/")}
-    return {"dir": d, "mcap": mcap, "tlog": tlog, "mavlink": mav}
+    return {"dir": d, "mcap": mcap, "tlog": tlog, "mavlink": mav, "vehicle_log": d / "vehicle.mcap"}
+
+
+def test_a_stream_sent_on_both_links_is_logged_once_a_pass(session):
+    """The vehicle has two links (sitl.testing: MAVSDK's and pymavlink's); a stream due on both in one pass of
+    its loop is one message, logged once: no two entries of a stream share a log time."""
+    log = read_log(str(session["vehicle_log"]))
+    for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT"):
+        times = [m.log_time_ns for m in log.topics[f"/mavlink/out/{name}"]]
+        assert len(times) > 5 and len(set(times)) == len(times), name
 
 
 def test_mavlogdump_reads_every_message_of_the_session(session):

@@ -122,9 +122,11 @@ class MavlinkServer:
         return self.gcs.get(link.index, (0, 0))
 
     # ------------------------------------------------------------------ sending
-    def send(self, link: Link, msg) -> None:
+    def send(self, link: Link, msg, log: bool = True) -> None:
+        """msg on one link, logged on /mavlink/out unless `log` is False (the telemetry's second link of a
+        pass: one message sent on several links is one log entry, as send_all's)."""
         link.send(msg)
-        if self.recorder is not None:
+        if log and self.recorder is not None:
             self.recorder.mavlink(self.sim.t_s, "out", msg)
 
     def send_all(self, msg) -> None:

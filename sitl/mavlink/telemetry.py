@@ -118,10 +118,12 @@ class TelemetryService:
         return min(self._next_due.values(), default=math.inf)
 
     def tick(self, now: float) -> None:
-        """Send every stream that is due on every link."""
+        """Send every stream that is due on every link; a message that goes out on several links in this pass
+        is one entry of the log (the same message: built once a pass)."""
         self._cache.clear()
         self._lla = None
         speed = self.s.speed
+        logged: set[int] = set()
         for link in self.s.links:
             li = link.index
             for msg_id in self.builders:
@@ -137,7 +139,8 @@ class TelemetryService:
                 self._next_due[key] = nxt if nxt > now - wall_iv else now + wall_iv
                 msg = self.message(msg_id)
                 if msg is not None:
-                    self.s.send(link, msg)
+                    self.s.send(link, msg, log=msg_id not in logged)  # (built once a pass: logged once)
+                    logged.add(msg_id)
                     self.sent[msg_id] = self.sent.get(msg_id, 0) + 1
 
     def message(self, msg_id: int):
