@@ -320,8 +320,21 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> int:
+    """The `sitl` command (and `python -m sitl.cli`): main(), then an exit that skips the interpreter's last
+    garbage collections. Everything is finished by then (logs closed, output written; stdout and stderr are
+    flushed at exit as always, atexit handlers still run), and numba's and LLVM's object graphs took ~0.45 s
+    of CPU to collect at every exit, a quarter of a whole `sitl fly` (docs/scaling.md, fifth session). main()
+    itself, called in-process (tests), does not do this."""
+    import gc
+
+    code = main()
+    gc.freeze()  # (what is alive now is left to the process's end: no collection walks it again)
+    return code
+
+
 if __name__ == "__main__":
     # run through the package module so that sub-commands raising sitl.cli.CliError are caught here
-    from sitl.cli import main as _main
+    from sitl.cli import console_main as _console_main
 
-    sys.exit(_main())
+    sys.exit(_console_main())
