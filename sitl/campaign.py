@@ -31,6 +31,11 @@ MAX_DEFAULT_BATCH = 16
 
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.gil.enabled": False,
                  "distributed.admin.tick.interval": "500ms", "distributed.worker.memory.monitor-interval": "1s"}
+# dask starts its local workers with MALLOC_TRIM_THRESHOLD_=65536 (glibc gives freed memory back to the system
+# beyond 64 KB at the heap's top): a flight's arrays are then faulted in afresh, ~2,950 page faults a flight against
+# ~1,100 with glibc's own adaptive threshold, and a pid flight took 45-50 ms in a worker against 37 ms. None: not
+# set, glibc's default (docs/scaling.md, fifth session)
+WORKER_ENVIRON = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 class EngineError(RuntimeError):
@@ -72,7 +77,7 @@ def _open_client(workers: int, scheduler: str | None):
     # The workers' own housekeeping off or slowed: the statistical profiler (a thread walking every stack each
     # 10 ms), the GIL monitor and the 20 ms event-loop tick each take the GIL from the flight; the workers run
     # one long task at a time and nobody reads their profiles (docs/scaling.md: campaigns)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS, **WORKER_ENVIRON}):
         # no dashboard; the scheduler's own HTTP routes on a free loopback port, not on 8787
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None,

@@ -114,3 +114,19 @@ def test_store_resume_keeps_records_and_refuses_other_campaigns(tmp_path):
                   FlightSpec(plan=plan, wind="table3", controller="pid", params={"MPC_N": 21})):
         with pytest.raises(ValueError, match="another campaign"):
             CampaignStore(tmp_path).resume(identity(other))
+
+
+def test_local_workers_keep_glibcs_own_trim_threshold(monkeypatch):
+    """dask starts local workers with MALLOC_TRIM_THRESHOLD_=65536, which made every flight fault its arrays in
+    afresh (2.7x the page faults, a pid flight 45-50 ms against 37 ms); the campaign's LocalCluster leaves it
+    unset, so glibc's own adaptive threshold applies as in a plain process."""
+    from sitl.campaign import _open_client
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    client, cluster, _ = _open_client(1, None)
+    try:
+        got = client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_")
+    finally:
+        client.close()
+        cluster.close()
+    assert list(got.values()) == [None]
