@@ -38,6 +38,9 @@ def test_a_stream_sent_on_both_links_is_logged_once_a_pass(session):
     """The vehicle has two links (sitl.testing: MAVSDK's and pymavlink's); a stream due on both in one pass of
     its loop is one message, logged once: no two entries of a stream share a log time."""
     log = read_log(str(session["vehicle_log"]))
+    # (the premise: both links at the default intervals, so a stream falls due on both in the same pass)
+    rerated = [m for m in log.topics.get("/mavlink/in/COMMAND_LONG", []) if m.data.get("command") == 511]
+    assert not rerated and "/mavlink/in/SET_MESSAGE_INTERVAL" not in log.topics
     for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "GLOBAL_POSITION_INT"):
         times = [m.log_time_ns for m in log.topics[f"/mavlink/out/{name}"]]
         assert len(times) > 5 and len(set(times)) == len(times), name
