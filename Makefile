@@ -37,6 +37,11 @@ warm:
 	@# guidance sample, the sensors' and the EKF's steps, mpc_step): compiled here once, not in the suite
 	@$(BIN)/python -m pytest -q -n 0 -p no:cacheprovider tests/test_flight_kernel.py tests/test_flight_kernel_sensing.py \
 	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step or covariance" >/dev/null
+	@# pytest's rewritten test modules (its assertion rewriting), cached in tests/__pycache__ as pip caches byte
+	@# code at install: where PYTHONDONTWRITEBYTECODE is set (as on this project's CI machines) pytest never
+	@# writes them, and every xdist worker rewrote all test modules again (collection 5.5 s, 2.2 s from the
+	@# cache); pytest checks each against its source, so an edited test is rewritten as usual
+	@PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -q -n 0 -p no:cacheprovider --collect-only >/dev/null
 
 # Debian's chromium for tests/test_report_browser.py, installed with the rest of the set-up (as root, with
 # apt-get, only when absent) so that `make test` does not spend its first half-minute in apt-get; the test's
