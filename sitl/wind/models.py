@@ -324,8 +324,8 @@ class RandomSinusoid(Component):
     def reset(self) -> None:
         self._rng = _copy_rng(self._seed_rng)
         self._starts: list[float] = [0.0]
-        self._amps: list[tuple[float, float, float]] = []  # s_k A_k per axis
-        self._raw: list[tuple[float, float, float]] = []  # A_k as drawn (eq. 7)
+        self._amps: list[list[float]] = []  # s_k A_k per axis
+        self._raw: list[list[float]] = []  # A_k as drawn (eq. 7)
         self._signs: list[float] = []
         self._omegas: list[float] = []
         self._i = 0
@@ -353,9 +353,9 @@ class RandomSinusoid(Component):
         self._omegas.extend((math.pi * half_waves / lengths).tolist())
         starts = np.add.accumulate(np.concatenate(([self._starts[-1]], lengths)))  # sequential, as t += L
         self._starts.extend(starts[1:].tolist())
-        self._raw.extend(map(tuple, amps.tolist()))
+        self._raw.extend(amps.tolist())  # (rows as lists: no tuple made per interval)
         self._signs.extend(signs.tolist())
-        self._amps.extend(map(tuple, (amps * signs[:, None]).tolist()))
+        self._amps.extend((amps * signs[:, None]).tolist())
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""
