@@ -42,6 +42,9 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+
+from proc_cpu import children, cpu_s  # noqa: E402 (benchmarks/proc_cpu.py)
+
 PLAN = os.path.join(ROOT, "missions", "paper_table1.plan")
 HEADLESS = [(False, None), (False, "no client"), (False, "one client"),
             (True, None), (True, "no client"), (True, "one client")]
@@ -200,20 +203,6 @@ def headless_once(log: bool, fox: str | None, tmp: str, sim_s: float = 0.0) -> d
 
 
 # ----------------------------------------------------------------------------------------------- linked
-def _proc_cpu_s(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as f:
-        fields = f.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _children(pid: int) -> list[int]:
-    try:
-        with open(f"/proc/{pid}/task/{pid}/children") as f:
-            return [int(p) for p in f.read().split()]
-    except OSError:
-        return []
-
-
 def linked_once(fox: str | None, speed: float, window_s: float) -> dict:
     from pymavlink import mavutil
 
@@ -252,12 +241,12 @@ def linked_once(fox: str | None, speed: float, window_s: float) -> dict:
             mav.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
             pump(time.monotonic() + 0.5)
         pump(time.monotonic() + 0.5)  # take-off under way
-        writer = _children(v.pid)
-        c0, s0, w0 = _proc_cpu_s(v.pid), sim_ms[0], time.monotonic()
-        wc0 = sum(_proc_cpu_s(p) for p in writer)
+        writer = children(v.pid)
+        c0, s0, w0 = cpu_s(v.pid), sim_ms[0], time.monotonic()
+        wc0 = sum(cpu_s(p) for p in writer)
         pump(w0 + window_s)
-        c1, s1, w1 = _proc_cpu_s(v.pid), sim_ms[0], time.monotonic()
-        wc1 = sum(_proc_cpu_s(p) for p in writer)
+        c1, s1, w1 = cpu_s(v.pid), sim_ms[0], time.monotonic()
+        wc1 = sum(cpu_s(p) for p in writer)
         mav.close()
         sim_s = (s1 - s0) / 1000
         n = client.stop() if client is not None else 0

@@ -5,7 +5,7 @@
   2. flying: `gcs fly` (MAVSDK) flies a coastline plan at --speed 10; CPU-seconds of the vehicle and of its
      log writer for the whole run, start-up included, and per simulated second.
 
-CPU is read from /proc (utime + stime of the vehicle and of its child processes, the log writer). Absolute
+CPU is read from /proc (benchmarks/proc_cpu.py: the vehicle and its child processes, the log writer). Absolute
 figures move with the machine: compare two trees in one run (`python benchmarks/bench_vehicle_cpu.py` in
 each, one after the other) and report the ratio.
 
@@ -26,42 +26,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from proc_cpu import tree_cpu_s  # noqa: E402 (benchmarks/proc_cpu.py)
+
 from autopilot.mission.qgc import load_mission  # noqa: E402
 from sitl.testing import vehicle  # noqa: E402
-
-TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def _cpu_s(pid: int) -> float:
-    try:
-        st = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(st[11]) + int(st[12])) / TICKS  # utime, stime (fields 14, 15 of stat)
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
-        try:
-            out += [int(c) for c in (task / "children").read_text().split()]
-        except OSError:
-            pass
-    return out
-
-
-def process_cpu_s(pid: int) -> float:
-    """The vehicle's CPU and its children's (the log writer), while they run."""
-    return _cpu_s(pid) + sum(_cpu_s(c) for c in _children(pid))
 
 
 def idle(speed: float, seconds: float) -> float:
     """Percent of one core the vehicle (and its writer) use on the pad, after start-up."""
     with vehicle(speed=speed, controller="pid") as v:
         time.sleep(1.0)
-        c0, w0 = process_cpu_s(v.pid), time.perf_counter()
+        c0, w0 = tree_cpu_s(v.pid), time.perf_counter()
         time.sleep(seconds)
-        c1, w1 = process_cpu_s(v.pid), time.perf_counter()
+        c1, w1 = tree_cpu_s(v.pid), time.perf_counter()
     return 100.0 * (c1 - c0) / (w1 - w0)
 
 
@@ -73,7 +50,7 @@ def flying(plan: str, speed: float) -> tuple[float, float, float]:
     with vehicle(speed=speed, controller="pid", home=home, startup_timeout_s=60) as v:
         r = subprocess.run([sys.executable, "-m", "gcs_scripts.cli", "fly", plan, "--url", v.mavsdk_url,
                             "--timeout", "300"], capture_output=True, text=True, cwd=ROOT)
-        cpu = process_cpu_s(v.pid)
+        cpu = tree_cpu_s(v.pid)
         out = v.output_path
     wall = time.perf_counter() - w0
     time.sleep(0.3)
@@ -96,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     for speed in (1.0, 10.0):
         got = sorted(idle(speed, args.idle_s) for _ in range(args.repeat))
         print(f"| --speed {speed:g}, idle | {' / '.join(f'{g:.1f}' for g in got)} |")
-    print(f"\n| MAVSDK flies {Path(args.plan).name} at --speed 10 | CPU-s (vehicle + writer) | sim s | CPU ms per sim s |"
-          "\n|---|---|---|---|")
+    print(f"\n| MAVSDK flies {Path(args.plan).name} at --speed 10 | CPU-s (vehicle + writer) | sim s "
+          "| CPU ms per sim s |\n|---|---|---|---|")
     for _ in range(args.repeat):
         cpu, sim_s, wall = flying(args.plan, 10.0)
         print(f"| run ({wall:.0f} s wall) | {cpu:.2f} | {sim_s:.1f} | {1e3 * cpu / sim_s:.1f} |")

@@ -166,6 +166,19 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
 
 
 @njit(cache=True, inline="always")
+def prediction_due(es, t):
+    """Whether the covariance prediction runs at IMU time t (EkfEstimator._predict's FILTER_DT_S rule)."""
+    return t - es[S_TPRED] >= E.FILTER_DT_S - 1e-9
+
+
+@njit(cache=True, inline="always")
+def may_change_p(es, m, got):
+    """Whether `ekf_step` on the samples in m may change P: a covariance prediction due, or a GPS, baro or mag
+    sample to fuse (it changes P nowhere else). The flight kernel saves P for a take-back only then."""
+    return got != 0 or prediction_due(es, m[M_IMU])
+
+
+@njit(cache=True, inline="always")
 def _predict(ep, es, x, P, hist, m, ew):
     """EkfEstimator._predict."""
     fx, fy, fz = propagate_nominal(x, m[2], m[3], m[4], m[5], m[6], m[7], m[1], ep[P_G])
@@ -174,7 +187,7 @@ def _predict(ep, es, x, P, hist, m, ew):
     es[S_FSUM + 2] += fz
     es[S_FN] += 1.0
     t = m[M_IMU]
-    if t - es[S_TPRED] >= E.FILTER_DT_S - 1e-9:
+    if prediction_due(es, t):
         n = es[S_FN]
         predict_covariance(x, P, es[S_FSUM] / n, es[S_FSUM + 1] / n, es[S_FSUM + 2] / n, t - es[S_TPRED],
                            ep[P_QACC], ep[P_QGYR], ep[P_QBG], ep[P_QBA], ew)

@@ -16,7 +16,6 @@ from autopilot.control import wall_clock as _wall_clock
 from autopilot.control.compiled import PS_N
 from autopilot.control.wall_clock import monotonic_s
 from autopilot.estimation import ekf_compiled as EC
-from autopilot.estimation.ekf import FILTER_DT_S as EKF_FILTER_DT_S
 from sitl import battery as _battery
 from sitl.battery import AVIONICS_W, CELL_RESISTANCE_OHM, EFFICIENCY
 from sitl.dynamics import kernels as _kernels
@@ -125,8 +124,8 @@ def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back):
 
 @njit(cache=True, inline="always")
 def _snapshot_p(P, snap_p, back):
-    """The covariance into its snapshot, or back: only at a step whose estimation may change it (a covariance
-    prediction due, or a GPS, baro or mag sample to fuse; ekf_compiled.ekf_step changes P nowhere else)."""
+    """The covariance into its snapshot, or back: only at a step whose estimation may change it
+    (ekf_compiled.may_change_p)."""
     n = P.shape[0]
     for i in range(n):
         for j in range(n):
@@ -195,7 +194,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
-                p_saved = got != 0 or last[EC.M_IMU] - es[EC.S_TPRED] >= EKF_FILTER_DT_S - 1e-9
+                p_saved = EC.may_change_p(es, last, got)
                 if p_saved:
                     _snapshot_p(P, snap_p, False)
                 if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd, ew) != 0:
