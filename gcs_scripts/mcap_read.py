@@ -2,7 +2,7 @@
 
 Reads any MCAP file front to back with the mcap library's stream reader, so a log whose writer was killed
 (no summary section, partial last chunk) reads up to its last complete chunk. Protobuf channels with Foxglove
-schemas are decoded with the foxglove_schemas_protobuf classes, JSON channels with json.loads.
+schemas are decoded with the foxglove_schemas_protobuf classes, JSON channels with orjson.loads.
 
 :func:`sample_records` rebuilds the FlightSample series (one dict per sample, FlightSample field names) from
 the four JSON topics the vehicle's recorder writes with a shared log_time: exact, since floats are written by
@@ -20,10 +20,11 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from logformat.schema import FLOAT, FLOAT_KINDS, SAMPLE_TOPICS
+from logformat.schema import FLOAT, FLOAT_KINDS, SAMPLE_TOPICS, SUMMARY
 
 # topic -> {FlightSample field: JSON key}, from the one schema (only the fields that carry a sample attribute)
 _CARRIED: dict[str, dict[str, tuple[str, str]]] = {
@@ -127,7 +128,7 @@ def read_log(path: str, topics: set[str] | None = None) -> FlightLog:
                 continue
             try:
                 if enc == "json":
-                    data: Any = json.loads(rec.data)
+                    data: Any = orjson.loads(rec.data)
                 elif cls is not None:
                     data = cls.FromString(rec.data)
                 else:
@@ -166,7 +167,7 @@ def parse_metadata(record: dict[str, str] | None) -> dict[str, Any]:
 
 
 def _fix(kind: str, value: Any) -> Any:
-    # numbers may come back as ints (the recorder prints floats with %.17g: 10.0 -> 10): same value as float
+    # numbers may come back as ints (logs written before orjson printed floats with %.17g: 10.0 -> 10)
     if kind == FLOAT:
         return math.nan if value is None else float(value)
     if kind in FLOAT_KINDS:
@@ -177,7 +178,9 @@ def _fix(kind: str, value: Any) -> Any:
 def sample_records(log: FlightLog) -> list[dict[str, Any]]:
     """FlightSample-like dicts (field names as in sitl.sample.FlightSample, tuples for vectors, NaN where the
     log has null), one per sample present on all required sample topics, in log-time order. Fields of an
-    optional topic (logformat.schema) are present only in the samples that have it."""
+    optional topic (logformat.schema) are present only in the samples that have it. A log its writer never closed
+    (no "summary" record: killed, truncated, or recovered from such a file) may end inside a sample: a last record
+    with fewer topics than the one before it is dropped."""
     by_topic: dict[str, dict[int, list[dict]]] = {}
     for topic in _CARRIED:
         slots: dict[int, list[dict]] = {}
@@ -204,6 +207,8 @@ def sample_records(log: FlightLog) -> list[dict[str, Any]]:
             except (KeyError, TypeError):
                 continue
             records.append(rec)
+    if SUMMARY not in log.metadata and len(records) >= 2 and records[-1].keys() < records[-2].keys():
+        records.pop()  # a log its writer never closed, cut inside its last sample: the topics after the cut
     return records
 
 

@@ -147,6 +147,23 @@ def test_sample_series_round_trips_exactly(flight):
     assert records == [_as_record(s) for s in samples]
 
 
+def test_a_log_cut_inside_its_last_sample_drops_that_sample_only(tmp_path):
+    samples = list(synthetic_samples(0.5))  # realistic sensing: /estimate/state and /sensors/raw (optional topics)
+    path = str(tmp_path / "est.mcap")
+    rec = McapRecorder(path, {}, HOME, 0)
+    for s in samples:
+        rec.on_sample(s)
+    rec.close()
+    log = read_log(path)
+    assert sample_records(log) == [_as_record(s) for s in samples] and log.complete
+    last = round(samples[-1].t_s * 1e9)
+    log.topics["/estimate/state"] = [m for m in log.messages("/estimate/state") if m.log_time_ns != last]
+    assert len(sample_records(log)) == len(samples)  # a closed log says the last sample had no estimate
+    del log.metadata["summary"]  # a log its writer never closed (killed, truncated, recovered)
+    records = sample_records(log)
+    assert records == [_as_record(s) for s in samples[:-1]]
+
+
 def test_non_finite_sample_values_become_null_and_back_to_nan(tmp_path):
     s = next(synthetic_samples(1.0))
     s.wind_mps = (math.nan, 1.0, math.inf)

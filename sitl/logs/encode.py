@@ -1,10 +1,11 @@
 """Message encoding of the flight log, derived from the one schema (logformat.schema).
 
-JSON: compact, strict (NaN/inf -> null), floats printed with 17 significant digits (``%.17g`` identifies every
-binary64 exactly, and is about twice as fast as repr). Per sample topic a fast encoder is generated from the
-topic's field list (a fixed template filled by one ``%``); a sample with a non-finite or unusual value goes to
-the general encoder (a dict through :func:`dumps`). Protobuf: Foxglove's well-known schemas, schema data =
-the FileDescriptorSet of the message's .proto and its dependencies, dependencies first.
+JSON: compact, strict (NaN/inf -> null), by orjson: floats printed shortest-round-trip (the digits of repr,
+which identify every binary64 exactly). Per sample topic an encoder is generated from the topic's field list
+(one dict expression handed to orjson, ~5x faster than the ``%.17g`` templates it replaced); a sample with an
+unusual value (a wrong type, a key that is not a string) goes to the general encoder (:func:`dumps`).
+Protobuf: Foxglove's well-known schemas, schema data = the FileDescriptorSet of the message's .proto and its
+dependencies, dependencies first.
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import orjson
+
 from logformat.protobuf import file_descriptor_set  # noqa: F401 (re-exported for the writer)
 from logformat.schema import (
     BOOL,
-    FLOAT,
     FLOAT_KINDS,
     INT,
     OBJECT,
@@ -27,8 +29,6 @@ from logformat.schema import (
     JsonTopic,
     json_schema,
 )
-
-_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":")).encode
 
 
 def clean(value: Any) -> Any:
@@ -50,11 +50,17 @@ def clean(value: Any) -> Any:
 
 
 def dumps(obj: Any) -> bytes:
-    """Compact strict JSON (floats by repr, exact round trip); NaN/inf become null, bytes lists of ints."""
+    """Compact strict JSON by orjson (floats shortest round trip, exact); NaN/inf become null, bytes lists of
+    ints, numpy values Python numbers (through :func:`clean`)."""
     try:
-        return _ENCODE(obj).encode()
-    except (ValueError, TypeError):
-        return _ENCODE(clean(obj)).encode()
+        return orjson.dumps(obj)
+    except TypeError:  # orjson.JSONEncodeError: bytes, numpy, sets, non-string keys, ...
+        pass
+    safe = clean(obj)
+    try:
+        return orjson.dumps(safe)
+    except TypeError:  # an int beyond 64 bits: the standard library prints it
+        return json.dumps(safe, allow_nan=False, separators=(",", ":")).encode()
 
 
 def metadata_strings(data: dict[str, Any]) -> tuple[dict[str, str], list[str]]:
@@ -107,34 +113,7 @@ def topic_schema(topic: JsonTopic) -> bytes:
 
 
 # ------------------------------------------------------------------------------------------ sample encoders
-_BOOL = {True: "true", False: "false"}
-_JSTR: dict[str, str] = {}
-
-
-def _jstr(text: str) -> str:
-    out = _JSTR.get(text)
-    if out is None:
-        out = json.dumps(str(text))
-        if len(_JSTR) < 256:
-            _JSTR[text] = out
-    return out
-
-
-def _obj(value: Any) -> str:
-    return _ENCODE(value) if value else "{}"
-
-
-def _float_exprs(f: Field) -> list[str]:
-    n = FLOAT_KINDS[f.kind]
-    if f.derive is not None:
-        op, a = f.derive[0], f.derive[1]
-        if op == "sub":
-            return [f"s.{a}[{i}] - s.{f.derive[2]}[{i}]" for i in range(n)]
-        if op == "scale":
-            return [f"s.{a}[{i}] * {f.derive[2]!r}" for i in range(n)]
-        raise ValueError(f"{f.key}: unknown derivation {op!r}")
-    name = f.attr if f.attr is not None else f.key
-    return [f"s.{name}"] if f.kind == FLOAT else [f"s.{name}[{i}]" for i in range(n)]
+_OPT = orjson.OPT_SERIALIZE_NUMPY  # numpy scalars and C-contiguous 1-D arrays as plain numbers
 
 
 def _value(s: Any, f: Field) -> Any:
@@ -147,38 +126,35 @@ def _value(s: Any, f: Field) -> Any:
     return getattr(s, f.attr if f.attr is not None else f.key)
 
 
-def _compile(topic: JsonTopic) -> Callable[[Any], bytes]:
-    """The topic's encoder: fast template path, general path for anything the template cannot take."""
-    floats = [f for f in topic.fields if f.kind in FLOAT_KINDS]
-    others = [f for f in topic.fields if f.kind not in FLOAT_KINDS]
-    parts: list[str] = []
-    for f in floats:
+def _expr(f: Field) -> str:
+    """The Python expression of the field's JSON value, for the generated encoder."""
+    if f.derive is not None:
         n = FLOAT_KINDS[f.kind]
-        parts.append(f'"{f.key}":' + ("%.17g" if f.kind == FLOAT else "[" + ",".join(["%.17g"] * n) + "]"))
-    args: list[str] = []
-    for f in others:
-        parts.append(f'"{f.key}":' + ("%d" if f.kind == INT else "%s"))
-        a = f"s.{f.attr if f.attr is not None else f.key}"
-        args.append({INT: f"int({a})", STR: f"_jstr({a})", BOOL: f"_BOOL[bool({a})]", OBJECT: f"_obj({a})"}[f.kind])
-    template = "{" + ",".join(parts) + "}"
-    fexprs = [e for f in floats for e in _float_exprs(f)]
-    src = (f"def fast(s):\n    v = ({', '.join(fexprs)},)\n"
-           f"    if not _isfinite(sum(v)):\n        return None\n"
-           f"    return (_T % (*v, {', '.join(args)})).encode()\n")
-    env: dict[str, Any] = {"_T": template, "_isfinite": math.isfinite, "_jstr": _jstr, "_BOOL": _BOOL,
-                           "_obj": _obj}
+        op, a = f.derive[0], f.derive[1]
+        if op == "sub":
+            return "[" + ", ".join(f"s.{a}[{i}] - s.{f.derive[2]}[{i}]" for i in range(n)) + "]"
+        if op == "scale":
+            return "[" + ", ".join(f"s.{a}[{i}] * {f.derive[2]!r}" for i in range(n)) + "]"
+        raise ValueError(f"{f.key}: unknown derivation {op!r}")
+    a = f"s.{f.attr if f.attr is not None else f.key}"
+    return {INT: f"int({a})", STR: f"str({a})", BOOL: f"bool({a})", OBJECT: f"({a} or {{}})"}.get(f.kind, a)
+
+
+def _compile(topic: JsonTopic) -> Callable[[Any], bytes]:
+    """The topic's encoder: a generated function builds the field dict for orjson in one expression; anything
+    it cannot take (a wrong type, a non-string key, an int beyond 64 bits) goes to the general path."""
+    src = ("def fast(s):\n    return _dumps({" + ", ".join(f"{f.key!r}: {_expr(f)}" for f in topic.fields)
+           + "}, option=_OPT)\n")
+    env: dict[str, Any] = {"_dumps": orjson.dumps, "_OPT": _OPT}
     exec(compile(src, f"<log encoder {topic.topic}>", "exec"), env)  # noqa: S102 - source built from the schema
     fast = env["fast"]
     fields = topic.fields
 
     def encode(s: Any) -> bytes:
         try:
-            out = fast(s)
-        except (TypeError, ValueError, OverflowError, KeyError):
-            out = None
-        if out is None:
-            out = dumps({f.key: _value(s, f) for f in fields})
-        return out
+            return fast(s)
+        except (TypeError, ValueError, OverflowError, KeyError, IndexError, AttributeError):
+            return dumps({f.key: _value(s, f) for f in fields})
 
     return encode
 
@@ -187,7 +163,10 @@ def _optional_check(topic: JsonTopic) -> Callable[[Any], bool] | None:
     if not topic.optional:
         return None
     names = [f.attr for f in topic.fields if f.attr not in (None, "t_s")]
-    return lambda s: all(getattr(s, a) is not None for a in names)
+    src = "def present(s):\n    return " + " and ".join(f"s.{a} is not None" for a in names) + "\n"
+    env: dict[str, Any] = {}
+    exec(compile(src, f"<log presence {topic.topic}>", "exec"), env)  # noqa: S102 - source built from the schema
+    return env["present"]
 
 
 ENCODERS: tuple[tuple[JsonTopic, Callable[[Any], bytes], Callable[[Any], bool] | None], ...] = tuple(

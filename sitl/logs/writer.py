@@ -55,6 +55,14 @@ _EVERY = {t.topic: t.every for t in PROTO_TOPICS}
 _SCENE_EVERY = LIVE_TOPICS[0].every
 
 
+def _native_log(channel: Any) -> Any:
+    """log(data: bytes, log_time_ns) of a foxglove.Channel: its native channel's, when it has one."""
+    base = getattr(channel, "base", None)
+    if base is not None and hasattr(base, "log"):
+        return base.log
+    return lambda data, t_ns: channel.log(data, log_time=t_ns)
+
+
 def default_epoch_ns() -> int:
     return time.time_ns() // 1_000_000_000 * 1_000_000_000
 
@@ -112,15 +120,18 @@ class DirectMcapRecorder:
                                             file_descriptor_set(foxglove_class(t.schema_name)))
         for t in SAMPLE_TOPICS:
             self.ch[t.topic] = self.channel(t.topic, "json", t.schema_name, topic_schema(t))
-        self._sample_ch = [(self.ch[t.topic], enc, present) for t, enc, present in ENCODERS]
+        # (channel, its log, encoder, presence check); bytes go straight to the native channel (foxglove.Channel.log
+        # only type-checks and forwards them), a third of the writer's time per sample
+        self._sample_ch = [(self.ch[t.topic], _native_log(self.ch[t.topic]), enc, present)
+                           for t, enc, present in ENCODERS]
         self._mav_ch: dict[tuple[str, str], Any] = {}
         # Reused protobuf messages (only the changing fields are set per sample).
         self._pose = PoseInFrame(frame_id=WORLD_FRAME)
         self._tf = FrameTransform(parent_frame_id=WORLD_FRAME, child_frame_id=BODY_FRAME)
         self._gps = LocationFix(frame_id=BODY_FRAME,
                                 position_covariance_type=LocationFix.PositionCovarianceType.UNKNOWN)
-        self._log_pose, self._log_tf = self.ch["/truth/pose"].log, self.ch["/tf"].log
-        self._log_gps = self.ch["/truth/gps"].log
+        self._log_pose, self._log_tf = _native_log(self.ch["/truth/pose"]), _native_log(self.ch["/tf"])
+        self._log_gps = _native_log(self.ch["/truth/gps"])
         # objects with on_sample(s, t_ns), on_path(poses), on_event(t_s, level, text),
         # on_mavlink(t_s, direction, name, data), flush(), close(): the ULog export, the live server
         self.extra_sinks: list[Any] = []
@@ -199,9 +210,9 @@ class DirectMcapRecorder:
             self.live.set_sample_index(n + 1)
             return
         t_ns = self.start_epoch_ns + round(s.t_s * 1e9)
-        for ch, enc, present in self._sample_ch:
+        for ch, log, enc, present in self._sample_ch:
             if (present is None or present(s)) and not (live_only and not ch.has_sinks()):
-                ch.log(enc(s), log_time=t_ns)
+                log(enc(s), t_ns)
         pose_due, tf_due, gps_due = n % self._pose_every == 0, n % self._tf_every == 0, n % self._gps_every == 0
         if live_only:
             pose_due = pose_due and self.ch["/truth/pose"].has_sinks()
@@ -216,19 +227,19 @@ class DirectMcapRecorder:
                 p, o = m.pose.position, m.pose.orientation
                 p.x, p.y, p.z = pos
                 o.w, o.x, o.y, o.z = q
-                self._log_pose(m.SerializeToString(), log_time=t_ns)
+                self._log_pose(m.SerializeToString(), t_ns)
             if tf_due:
                 m = self._tf
                 m.timestamp.seconds, m.timestamp.nanos = sec, nsec
                 tr, r = m.translation, m.rotation
                 tr.x, tr.y, tr.z = pos
                 r.w, r.x, r.y, r.z = q
-                self._log_tf(m.SerializeToString(), log_time=t_ns)
+                self._log_tf(m.SerializeToString(), t_ns)
             if gps_due:
                 m = self._gps
                 m.timestamp.seconds, m.timestamp.nanos = sec, nsec
                 m.latitude, m.longitude, m.altitude = s.lla
-                self._log_gps(m.SerializeToString(), log_time=t_ns)
+                self._log_gps(m.SerializeToString(), t_ns)
         for sink in self.extra_sinks:
             sink.on_sample(s, t_ns)
         if time.monotonic() - self._last_flush >= self._flush_wall_s:
