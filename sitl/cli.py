@@ -171,9 +171,13 @@ def cmd_fly(args) -> int:
     from sitl.dynamics.compile_state import notice_if_cold
 
     notice_if_cold(cfg.core, "sitl fly")
+    logging = bool(args.log or args.ulog is not None or args.foxglove)
+    writer = prestart_writer() if logging else None  # its imports overlap the kernels' loading
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:
+        if writer is not None:
+            writer.discard()
         raise CliError(str(exc)) from None
     for w in mission.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -181,10 +185,10 @@ def cmd_fly(args) -> int:
     sim.sinks.append(collector)
     recorder = None
     on_chunk = None
-    if args.log or args.ulog is not None or args.foxglove:
+    if logging:
         from sitl.headless_mavlink import HeadlessTelemetry
 
-        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove)
+        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove, process=writer)
         sim.sinks.append(recorder)
         on_chunk = HeadlessTelemetry(sim, recorder).tick  # the MAVLink a vehicle would have sent, logged
     try:
@@ -209,9 +213,31 @@ def mission_lands(mission) -> bool:
     return any(it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) for it in mission.items)
 
 
-def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None, foxglove: str | None = None):
+def prestart_writer():
+    """A log writer process started now, to be handed to open_recorder (None if none can start here: the log
+    then starts its own)."""
+    try:
+        from sitl.logs.process import WriterProcess
+
+        return WriterProcess()
+    except (ImportError, OSError):
+        return None
+
+
+def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None, foxglove: str | None = None,
+                  process=None):
     """The flight's log writer: MCAP at ``path`` (None: none), ULog at ``ulog`` ("": next to ``path``), live
-    Foxglove server at ``foxglove`` (HOST:PORT)."""
+    Foxglove server at ``foxglove`` (HOST:PORT). ``process``: a writer process from prestart_writer(), taken
+    over (or ended, if the log cannot be opened)."""
+    try:
+        return _open_recorder(path, sim, plan_path, ulog, foxglove, process)
+    except BaseException:
+        if process is not None:
+            process.discard()  # unless the log took it over
+        raise
+
+
+def _open_recorder(path: str | None, sim, plan_path: str, ulog: str | None, foxglove: str | None, process):
     try:
         from sitl.recorder import McapRecorder
     except ImportError:
@@ -226,9 +252,15 @@ def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None
         ulog = default_ulog_path(path)
     for out in (path, ulog):
         if out:
-            Path(out).parent.mkdir(parents=True, exist_ok=True)
+            try:
+                Path(out).parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                why = exc.strerror or str(exc)
+                if isinstance(exc, (FileExistsError, NotADirectoryError)):
+                    why = "a part of its folder is a file"
+                raise CliError(f"{out}: cannot write: {why}") from None
     try:
-        rec = McapRecorder(path, run_metadata(sim, plan_path), sim.home, ulog=ulog or None)
+        rec = McapRecorder(path, run_metadata(sim, plan_path), sim.home, ulog=ulog or None, process=process)
     except OSError as exc:
         raise CliError(f"{path}: cannot write: {exc.strerror}") from None
     if foxglove:

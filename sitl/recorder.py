@@ -28,11 +28,15 @@ def McapRecorder(path: str | None, metadata: dict, home_lla: tuple[float, float,
     """A SampleSink writing the flight to an MCAP file Foxglove opens as it is.
 
     ``writer="process"`` (default): encoding and writing in a child process (:class:`ProcessRecorder`);
-    ``writer="direct"``: in this process (:class:`DirectMcapRecorder`). Both have on_sample, on_event,
+    ``writer="direct"``: in this process (:class:`DirectMcapRecorder`). ``process``: a writer process started
+    earlier (:class:`sitl.logs.process.WriterProcess`), taken over or, direct, ended. Both have on_sample, on_event,
     reference_path, mavlink, flush, start_live and close(summary).
     """
+    process = options.pop("process", None)  # a WriterProcess started earlier (sitl.logs.process)
     if writer == "process":
-        return ProcessRecorder(path, metadata, home_lla, start_epoch_ns, **options)
+        return ProcessRecorder(path, metadata, home_lla, start_epoch_ns, process=process, **options)
+    if process is not None:
+        process.discard()
     if writer == "direct":
         return DirectMcapRecorder(path, metadata, home_lla, start_epoch_ns, **options)
     raise ValueError(f"writer must be 'process' or 'direct', not {writer!r}")

@@ -27,7 +27,16 @@ import sys
 import time
 from pathlib import Path
 
-from sitl.cli import CliError, _add_common_flight_args, load_faults, load_params, load_plan, make_wind, open_recorder
+from sitl.cli import (
+    CliError,
+    _add_common_flight_args,
+    load_faults,
+    load_params,
+    load_plan,
+    make_wind,
+    open_recorder,
+    prestart_writer,
+)
 from sitl.pace import LOW_FRACTION, PaceMonitor
 
 DEFAULT_LINKS = ("udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550")
@@ -172,7 +181,13 @@ def run_vehicle_command(args) -> int:
     fault_plan = link_fault_plan(args)
     exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
-    sim = build_simulation(args, params)
+    writer = prestart_writer()  # the log writer's imports overlap the kernels' loading
+    try:
+        sim = build_simulation(args, params)
+    except BaseException:
+        if writer is not None:
+            writer.discard()
+        raise
     battery = sim.battery
     links: list = []
     try:
@@ -181,9 +196,12 @@ def run_vehicle_command(args) -> int:
     except LinkError as exc:
         for link in links:
             link.close()
+        if writer is not None:
+            writer.discard()
         raise CliError(str(exc)) from None
     log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove)
+    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove,
+                             process=writer)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 

@@ -94,6 +94,7 @@ def test_cli_fly_writes_metrics(tmp_path):
     (["fly", str(PAPER), "--controller", "pid", "--param", "SIM_MASS=-1"], "SIM_MASS"),
     (["fly", str(PAPER), "--controller", "pid", "--param", "NOPE=1"], "unknown parameter"),
     (["fly", str(PAPER), "--controller", "pid", "--wind", "no-such-wind"], "no-such-wind"),
+    (["fly", str(PAPER), "--controller", "pid", "--log", f"{PAPER}/x.mcap"], "x.mcap: cannot write"),
 ])
 def test_cli_bad_input_one_line_no_traceback(args, needle):
     r = subprocess.run([sys.executable, "-m", "sitl.cli", *args], capture_output=True, text=True, timeout=60)

@@ -299,3 +299,27 @@ def test_foxglove_layout_plots_fields_the_schema_has():
         assert field in keys[topic], path
     topics = set(layout["configById"]["3D!scene"]["topics"])
     assert topics <= {t.topic for t in (*log_schema.PROTO_TOPICS, *log_schema.LIVE_TOPICS)}
+
+
+def test_a_writer_started_ahead_writes_the_same_log_or_ends_unused(tmp_path):
+    from sitl.logs.process import WriterProcess
+
+    samples = list(synthetic_samples(0.5))
+    paths = []
+    for name, process in (("now.mcap", None), ("ahead.mcap", WriterProcess())):
+        path = str(tmp_path / name)
+        rec = McapRecorder(path, {"seed": 1}, HOME, 0, process=process)
+        for s in samples:
+            rec.on_sample(s)
+        rec.close({"landed": True})
+        assert rec.failed is None
+        paths.append(path)
+    now, ahead = (read_log(p) for p in paths)
+    assert ahead.complete and sample_records(ahead) == sample_records(now) == [_as_record(s) for s in samples]
+    unused = WriterProcess()
+    unused.discard()
+    assert unused.proc.returncode == 0 and sorted(p.name for p in tmp_path.iterdir()) == ["ahead.mcap", "now.mcap"]
+    bad = WriterProcess()  # a log that cannot be opened ends the writer it was given
+    with pytest.raises(OSError):
+        McapRecorder(str(tmp_path / "no" / "such" / "x.mcap"), {}, HOME, 0, process=bad)
+    assert bad.proc.returncode == 0

@@ -40,16 +40,62 @@ _TRACK_EVERY = LIVE_TOPICS[0].every  # samples per track point of the live scene
 _ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+class WriterProcess:
+    """A writer process started ahead of its log, waiting for it: its imports (foxglove, protobuf, numpy, about
+    0.3 s) overlap the caller's own set-up (the flight's compiled kernels loading) instead of delaying the end
+    of a short flight. ProcessRecorder(process=...) takes it over; :meth:`discard` ends it unused. A writer
+    whose flight process dies before sending it a log exits with nothing written (its stdin ends)."""
+
+    def __init__(self) -> None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = _ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        self.status_r, status_w = os.pipe()  # writer -> flight process: b"r", b"l", b"1"/b"0" (module docstring)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", "from sitl.logs.process import writer_main; writer_main()", str(status_w)],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, cwd=_ROOT, pass_fds=(status_w,))
+        except BaseException:
+            os.close(self.status_r)
+            raise
+        finally:
+            os.close(status_w)
+        self.taken = False  # a ProcessRecorder owns it now
+        self._discarded = False
+        try:  # room for ~2000 samples in the pipe, so a briefly busy writer does not stall the flight
+            import fcntl
+
+            fcntl.fcntl(self.proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
+        except (ImportError, OSError, AttributeError):
+            pass
+
+    def discard(self, timeout_s: float = 10.0) -> None:
+        """End the writer before it had a log (it exits at the end of its stdin). Idempotent; not once taken."""
+        if self.taken or self._discarded:
+            return
+        self._discarded = True
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(timeout=timeout_s)
+        os.close(self.status_r)
+
+
 class ProcessRecorder:
     """SampleSink that hands the flight to a writer process (see the module docstring).
 
     Samples go in batches of ``batch_samples`` or every ``batch_wall_s`` of wall time. ``path=None``: no file
-    (a live server only). Options go to :class:`DirectMcapRecorder` in the child.
+    (a live server only). ``process``: a :class:`WriterProcess` started earlier (default: one started now).
+    Options go to :class:`DirectMcapRecorder` in the child.
     """
 
     def __init__(self, path: str | None, metadata: dict, home_lla: tuple[float, float, float],
                  start_epoch_ns: int | None = None, *, batch_samples: int = 50, batch_wall_s: float = 0.1,
-                 **options: Any) -> None:
+                 process: WriterProcess | None = None, **options: Any) -> None:
         self.path = None if path is None else str(path)
         self.start_epoch_ns = int(start_epoch_ns if start_epoch_ns is not None else default_epoch_ns())
         self.failed: str | None = None  # set when the writer process stopped early
@@ -66,29 +112,22 @@ class ProcessRecorder:
         self._sending = True
         self._track: list[tuple] = []  # flown-track points not yet sent (live only, nobody watching)
         self._live_requested = False
-        for out in (self.path, options.get("ulog")):
-            if out:
-                with open(out, "wb"):  # errors (bad folder, permissions) surface here, in the caller
-                    pass
-        env = dict(os.environ)
-        env["PYTHONPATH"] = _ROOT + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        self._status_r, status_w = os.pipe()  # writer -> flight process: b"1"/b"0", a client subscribes or not
         try:
-            self._proc = subprocess.Popen(
-                [sys.executable, "-c", "from sitl.logs.process import writer_main; writer_main()", str(status_w)],
-                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, env=env, cwd=_ROOT, pass_fds=(status_w,))
-        finally:
-            os.close(status_w)
+            for out in (self.path, options.get("ulog")):
+                if out:
+                    with open(out, "wb"):  # errors (bad folder, permissions) surface here, in the caller
+                        pass
+        except BaseException:
+            if process is not None:
+                process.discard()
+            raise
+        started = process if process is not None else WriterProcess()
+        started.taken = True
+        self._proc, self._status_r = started.proc, started.status_r
         self._ready = threading.Event()  # the writer has opened the log
         self._listening = threading.Event()  # its live server accepts connections
         self._status_thread = threading.Thread(target=self._read_status, name="log-writer-status", daemon=True)
         self._status_thread.start()
-        try:  # room for ~2000 samples in the pipe, so a briefly busy writer does not stall the flight
-            import fcntl
-
-            fcntl.fcntl(self._proc.stdin.fileno(), getattr(fcntl, "F_SETPIPE_SZ", 1031), 1 << 20)
-        except (ImportError, OSError, AttributeError):
-            pass
         init = {"path": self.path, "metadata": clean(dict(metadata)),
                 "home_lla": tuple(float(v) for v in home_lla), "start_epoch_ns": self.start_epoch_ns,
                 "options": options}
@@ -257,6 +296,8 @@ def writer_main() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    import sitl.dynamics.sample_block  # noqa: F401 - the blocks' module (numpy), loaded before the first block
+
     inp = sys.stdin.buffer
     rec: Any = None
     path = "?"
