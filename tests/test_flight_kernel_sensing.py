@@ -108,6 +108,8 @@ def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():
 
     a, b = _Normals(np.random.default_rng(8), 3), _Normals(np.random.default_rng(8), 3)
     want = [a.draw() for _ in range(7 * BLOCK + 5)]
+    gen = np.random.default_rng(8)  # the generator's own stream, block after block
+    assert want == np.concatenate([gen.standard_normal((BLOCK, 3)) for _ in range(8)])[:len(want)].tolist()
     got: list = []
     rng = np.random.default_rng(9)
     while len(got) < len(want):

@@ -24,6 +24,7 @@ from autopilot.types import Quat, Vec3
 from sitl.sensors import atmosphere
 
 BLOCK = 1024
+_SINGLES = 32  # draws converted one row at a time before a block is converted whole (arr.tolist(), ~40 us)
 
 
 class _Normals:
@@ -33,7 +34,7 @@ class _Normals:
     nothing else once the model is built, so a block drawn early holds the numbers it would have held when
     drawn on demand, and the draws are the same, in the same order, either way."""
 
-    __slots__ = ("rng", "n", "arr", "block", "k", "ahead", "_rows")
+    __slots__ = ("rng", "n", "arr", "block", "k", "ahead", "_rows", "_singles")
 
     def __init__(self, rng: np.random.Generator, n: int) -> None:
         self.rng, self.n = rng, n
@@ -42,17 +43,24 @@ class _Normals:
         self.k = BLOCK
         self.ahead: list[np.ndarray] = []  # the blocks after arr, drawn ahead of need, in order
         self._rows: tuple | None = None  # (arr, len(ahead), their rows as one array)
+        self._singles = 0  # draws from arr since it was last (re)entered, each converted as its own row
 
     def _next(self) -> None:
         self.arr = self.ahead.pop(0) if self.ahead else self.rng.standard_normal((BLOCK, self.n))
         self.block = None
+        self._singles = 0
         self.k = 0
 
     def draw(self) -> list[float]:
         if self.k >= BLOCK:
             self._next()
         if self.block is None:
-            self.block = self.arr.tolist()
+            if self._singles < _SINGLES:  # a few draws between compiled stretches: this row alone
+                self._singles += 1
+                row = self.arr[self.k].tolist()
+                self.k += 1
+                return row
+            self.block = self.arr.tolist()  # a run of draws (the step-by-step loop): the block once
         row = self.block[self.k]
         self.k += 1
         return row
@@ -82,6 +90,7 @@ class _Normals:
         else:
             self.arr, self.ahead, self.k = self.ahead[b - 1], self.ahead[b:], k_rows - b * BLOCK
         self.block = None
+        self._singles = 0
 
 
 def rotate_to_body(q: Quat, v: Vec3) -> Vec3:
