@@ -24,7 +24,7 @@ from autopilot.types import Quat, Vec3
 from sitl.sensors import atmosphere
 
 BLOCK = 1024
-_SINGLES = 32  # draws converted one row at a time before a block is converted whole (arr.tolist(), ~40 us)
+_SINGLES = 32  # draws converted one row at a time before a block is converted whole (arr.tolist(), 0.1-0.2 ms)
 
 
 class _Normals:
