@@ -171,8 +171,8 @@ def cmd_fly(args) -> int:
     from sitl.dynamics.compile_state import notice_if_cold
 
     notice_if_cold(cfg.core, "sitl fly")
-    logging = bool(args.log or args.ulog is not None or args.foxglove)
-    writer = prestart_writer() if logging else None  # its imports overlap the kernels' loading
+    logs_wanted = bool(args.log or args.ulog is not None or args.foxglove)
+    writer = prestart_writer() if logs_wanted else None  # its imports overlap the kernels' loading
     try:
         sim = Simulation(cfg, wind=wind)
     except ValueError as exc:
@@ -185,7 +185,7 @@ def cmd_fly(args) -> int:
     sim.sinks.append(collector)
     recorder = None
     on_chunk = None
-    if logging:
+    if logs_wanted:
         from sitl.headless_mavlink import HeadlessTelemetry
 
         recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove, process=writer)
