@@ -5,9 +5,9 @@ Reads any MCAP file front to back with the mcap library's stream reader, so a lo
 schemas are decoded with the foxglove_schemas_protobuf classes, JSON channels with orjson.loads.
 
 :func:`sample_records` rebuilds the FlightSample series (one dict per sample, FlightSample field names) from
-the four JSON topics the vehicle's recorder writes with a shared log_time: exact, since floats are written by
-repr. Topics and fields come from the one log schema, logformat.schema (a wire contract importing nothing of
-the project; see docs/logging.md).
+the four JSON topics the vehicle's recorder writes with a shared log_time: exact, since floats are written
+shortest-round-trip (orjson; `%.17g` in logs before 2026-12-21). Topics and fields come from the one log
+schema, logformat.schema (a wire contract importing nothing of the project; see docs/logging.md).
 """
 
 from __future__ import annotations
