@@ -17,7 +17,10 @@ import argparse
 import importlib
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 EXIT_USAGE = 2
 EXIT_INPUT = 3  # bad plan, wind file or parameter
@@ -172,23 +175,23 @@ def cmd_fly(args) -> int:
 
     notice_if_cold(cfg.core, "sitl fly")
     logs_wanted = bool(args.log or args.ulog is not None or args.foxglove)
-    writer = prestart_writer() if logs_wanted else None  # its imports overlap the kernels' loading
-    try:
-        sim = Simulation(cfg, wind=wind)
-    except ValueError as exc:
-        if writer is not None:
-            writer.discard()
-        raise CliError(str(exc)) from None
-    for w in mission.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+    with writer_started_ahead(logs_wanted) as writer:  # its imports overlap the kernels' loading
+        try:
+            sim = Simulation(cfg, wind=wind)
+        except ValueError as exc:
+            raise CliError(str(exc)) from None
+        for w in mission.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+        recorder = None
+        if logs_wanted:
+            recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove,
+                                     process=writer)
     collector = SampleCollector()
     sim.sinks.append(collector)
-    recorder = None
     on_chunk = None
-    if logs_wanted:
+    if recorder is not None:
         from sitl.headless_mavlink import HeadlessTelemetry
 
-        recorder = open_recorder(args.log, sim, args.plan, ulog=args.ulog, foxglove=args.foxglove, process=writer)
         sim.sinks.append(recorder)
         on_chunk = HeadlessTelemetry(sim, recorder).tick  # the MAVLink a vehicle would have sent, logged
     try:
@@ -213,31 +216,30 @@ def mission_lands(mission) -> bool:
     return any(it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH) for it in mission.items)
 
 
-def prestart_writer():
-    """A log writer process started now, to be handed to open_recorder (None if none can start here: the log
-    then starts its own)."""
-    try:
-        from sitl.logs.process import WriterProcess
+@contextmanager
+def writer_started_ahead(wanted: bool = True) -> Iterator[Any]:
+    """A log writer process started now (None if not wanted or none can start here: the log then starts its
+    own), to hand to open_recorder inside the block; ended at the block's end unless a log took it over."""
+    writer = None
+    if wanted:
+        try:
+            from sitl.logs.process import WriterProcess
 
-        return WriterProcess()
-    except (ImportError, OSError):
-        return None
+            writer = WriterProcess()
+        except (ImportError, OSError):
+            pass
+    try:
+        yield writer
+    finally:
+        if writer is not None:
+            writer.discard()  # (nothing once a log took it over)
 
 
 def open_recorder(path: str | None, sim, plan_path: str, ulog: str | None = None, foxglove: str | None = None,
                   process=None):
     """The flight's log writer: MCAP at ``path`` (None: none), ULog at ``ulog`` ("": next to ``path``), live
-    Foxglove server at ``foxglove`` (HOST:PORT). ``process``: a writer process from prestart_writer(), taken
-    over (or ended, if the log cannot be opened)."""
-    try:
-        return _open_recorder(path, sim, plan_path, ulog, foxglove, process)
-    except BaseException:
-        if process is not None:
-            process.discard()  # unless the log took it over
-        raise
-
-
-def _open_recorder(path: str | None, sim, plan_path: str, ulog: str | None, foxglove: str | None, process):
+    Foxglove server at ``foxglove`` (HOST:PORT). ``process``: a writer process from writer_started_ahead(),
+    taken over."""
     try:
         from sitl.recorder import McapRecorder
     except ImportError:

@@ -35,7 +35,7 @@ from sitl.cli import (
     load_plan,
     make_wind,
     open_recorder,
-    prestart_writer,
+    writer_started_ahead,
 )
 from sitl.pace import LOW_FRACTION, PaceMonitor
 
@@ -181,27 +181,20 @@ def run_vehicle_command(args) -> int:
     fault_plan = link_fault_plan(args)
     exposed = exposure_warnings(specs, key is not None, args.require_signing)
     params = load_params(args)
-    writer = prestart_writer()  # the log writer's imports overlap the kernels' loading
-    try:
+    with writer_started_ahead() as writer:  # the log writer's imports overlap the kernels' loading
         sim = build_simulation(args, params)
-    except BaseException:
-        if writer is not None:
-            writer.discard()
-        raise
-    battery = sim.battery
-    links: list = []
-    try:
-        for i, spec in enumerate(specs):
-            links.append(Link(spec, i, key, fault_plan.for_port(spec.port)))
-    except LinkError as exc:
-        for link in links:
-            link.close()
-        if writer is not None:
-            writer.discard()
-        raise CliError(str(exc)) from None
-    log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
-    recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove,
-                             process=writer)
+        battery = sim.battery
+        links: list = []
+        try:
+            for i, spec in enumerate(specs):
+                links.append(Link(spec, i, key, fault_plan.for_port(spec.port)))
+        except LinkError as exc:
+            for link in links:
+                link.close()
+            raise CliError(str(exc)) from None
+        log_path = args.log or str(Path("runs") / time.strftime("%Y%m%d-%H%M%S.mcap"))
+        recorder = open_recorder(log_path, sim, args.mission or "", ulog=args.ulog, foxglove=args.foxglove,
+                                 process=writer)
     sim.sinks.append(recorder)
     server = MavlinkServer(sim, links, battery, recorder, args.speed)
 
