@@ -263,8 +263,11 @@ class SampleCollector:
         """The metrics' FlightSeries of all samples so far."""
         from autopilot.mission.metrics import FlightSeries
 
-        return FlightSeries.concat([FlightSeries.from_records(p) if isinstance(p, list) else p.series()
-                                    for p in self._parts])
+        if all(isinstance(p, list) for p in self._parts):  # (the reference's loop: FlightSample objects only)
+            return FlightSeries.concat([FlightSeries.from_records(p) for p in self._parts])
+        from sitl.dynamics.sample_block import series_of_parts
+
+        return series_of_parts(self._parts)
 
     def estimate_arrays(self) -> tuple | None:
         """What the estimation error reads (estimation_metrics.estimate_arrays' layout: truth and estimate of

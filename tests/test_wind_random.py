@@ -149,5 +149,5 @@ def test_interval_draws_equal_the_scalar_recipe_bit_for_bit():
         m.schedule(m._starts[-1] + 1.0)  # a second block
         n = len(m._omegas) // m.BLOCK
         starts, omegas, raw, amps = _scalar_schedule(seed, n, interval, freq, m.BLOCK)
-        assert n >= 2 and m._starts == starts and m._omegas == omegas
-        assert list(map(tuple, m._raw)) == raw and list(map(tuple, m._amps)) == amps  # (rows kept as lists)
+        assert n >= 2 and m._starts.tolist() == starts and m._omegas.tolist() == omegas
+        assert list(map(tuple, m._raw.tolist())) == raw and list(map(tuple, m._amps.tolist())) == amps

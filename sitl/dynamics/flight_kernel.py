@@ -83,6 +83,7 @@ from sitl.dynamics.stretch_kernel import (
     KIND_PID,
     MAX_STRETCH,
     NS,
+    OPEN_STRETCH,
     RD_N,
     SL_N,
     SNAP_N,
@@ -236,9 +237,9 @@ class FlightKernel:
         elv, ref0, t_end = self._element(el)
         quad, ap, dt = sim.quad, sim.autopilot, sim.dt_s
         k0 = sim.step_index
-        limit = MAX_STRETCH * 8
+        limit = OPEN_STRETCH  # (an element without an end: the touchdown, the pad)
         if t_end < math.inf:
-            limit = min(limit, int((t_end - k0 * dt) / dt) + 2 * sim.ctrl_div + 2)
+            limit = min(MAX_STRETCH * 8, int((t_end - k0 * dt) / dt) + 2 * sim.ctrl_div + 2)
         bound = max(1, min(end - k0, limit, MAX_STRETCH))
         winds = self._wind(ref0, k0, bound, max(limit, bound))
         ck = self.ck

@@ -75,5 +75,56 @@ class SampleBlock:
             stage=[self.stage] * n)
 
 
+# the row columns the metrics read (FlightSeries' arrays): FlightSample field -> first column, width
+_METRIC_COLUMNS = (("t_s", 0, 1), ("pos_m", 1, 3), ("euler_rad", 11, 3), ("on_ground", 17, 1), ("ref_pos_m", 18, 3),
+                   ("ref_yaw_rad", 27, 1), ("att_sp_rad", 28, 3), ("wind_mps", 31, 3), ("u", 37, 4),
+                   ("rotor_radps", 41, 4))
+_METRIC_WIDTH = 45  # the columns above all lie in the first 45
+
+
+def _rows_of_records(records: list) -> np.ndarray:
+    """FlightSample objects as the first _METRIC_WIDTH columns of sample rows (the metrics' columns filled)."""
+    out = np.zeros((len(records), _METRIC_WIDTH))
+    for name, c, w in _METRIC_COLUMNS:
+        col = [getattr(r, name) for r in records]
+        out[:, c:c + w] = np.asarray(col, dtype=float).reshape(len(records), w)
+    return out
+
+
+def series_of_parts(parts: list):
+    """The metrics' FlightSeries of consecutive parts (SampleBlocks and lists of FlightSample objects, in flight
+    order): their rows' metric columns copied once into one array and read as views, the per-sample constants of
+    each part repeated. The same numbers as FlightSeries.concat of each part's series, in one copy instead of one
+    per field and part."""
+    from autopilot.mission.metrics import FlightSeries
+
+    parts = [p for p in parts if len(p)]
+    rows, lengths, heading, in_mission, stage = [], [], [], [], []
+    for p in parts:
+        n = len(p)
+        lengths.append(n)
+        if isinstance(p, SampleBlock):
+            rows.append(p.rows[:, :_METRIC_WIDTH])
+            heading.append(p.heading_rad)
+            in_mission.append(p.in_mission)
+            stage.append((p.stage,) * n)
+        else:
+            rows.append(_rows_of_records(p))
+            heading.append(np.fromiter((r.heading_rad for r in p), dtype=float, count=n))
+            in_mission.append(np.fromiter((bool(r.in_mission) for r in p), dtype=bool, count=n))
+            stage.append([str(r.stage) for r in p])
+    r = np.concatenate(rows) if rows else np.zeros((0, _METRIC_WIDTH))
+
+    def per_sample(values, dtype):
+        return np.concatenate([np.full(n, v, dtype=dtype) if np.ndim(v) == 0 else v
+                               for n, v in zip(lengths, values, strict=True)]) if values else np.zeros(0, dtype)
+
+    return FlightSeries(
+        t_s=r[:, 0], pos_m=r[:, 1:4], ref_pos_m=r[:, 18:21], euler_rad=r[:, 11:14], att_sp_rad=r[:, 28:31],
+        ref_yaw_rad=r[:, 27], heading_rad=per_sample(heading, float), u=r[:, 37:41], rotor_radps=r[:, 41:45],
+        wind_mps=r[:, 31:34], on_ground=r[:, 17] != 0.0, in_mission=per_sample(in_mission, bool),
+        stage=list(itertools.chain.from_iterable(stage)))
+
+
 def _z(*columns):
     return zip(*columns, strict=True)

@@ -24,6 +24,9 @@ from sitl.sensors import compiled as SC
 
 MAX_STRETCH = 20000  # physics steps per call at most (buffers)
 WIND_BLOCK = 20000  # steps of wind evaluated at once for an element (reused by its next stretches)
+# an element without an end (the touchdown, the pad): stretches and wind blocks of this many steps at most, so
+# a touchdown that lands in 0.3 s does not evaluate 20 s of wind it never flies
+OPEN_STRETCH = 2000
 NS = 108  # sample row: t, pos 1-3, vel 4-6, quat 7-10, euler 11-13, omega 14-16, on_ground 17, ref pos 18-20,
 # ref vel 21-23, ref acc 24-26, ref yaw 27, attitude setpoint 28-30, wind 31-33, wind force 34-36, U 37-40,
 # rotor speeds 41-44, rotor commands 45-48, a_cmd 49-51, lat lon alt 52-54, idle 55, pid-mpc: a_pid 56-58,

@@ -303,7 +303,7 @@ class RandomSinusoid(Component):
     position_free = True
 
     __slots__ = ("mean", "amp_mean", "amp_sigma", "interval", "freq", "clip", "_rng", "_seed_rng",
-                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_arrays")
+                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_lists", "_bounds")
 
     BLOCK = 256
 
@@ -318,18 +318,22 @@ class RandomSinusoid(Component):
         self.interval = (float(interval_s[0]), float(interval_s[1]))
         self.freq = (float(frequency_hz[0]), float(frequency_hz[1]))
         self.clip = None if clip_mps is None else tuple((float(lo), float(hi)) for lo, hi in clip_mps)
+        clip = self.clip or ((0.0, 0.0),) * 3
+        self._bounds = (np.array(self.mean), np.array([c[0] for c in clip]), np.array([c[1] for c in clip]))
         self._seed_rng = rng
         self.reset()
 
     def reset(self) -> None:
         self._rng = _copy_rng(self._seed_rng)
-        self._starts: list[float] = [0.0]
-        self._amps: list[list[float]] = []  # s_k A_k per axis
-        self._raw: list[list[float]] = []  # A_k as drawn (eq. 7)
-        self._signs: list[float] = []
-        self._omegas: list[float] = []
+        # the schedule as arrays (the compiled series reads them as they are): interval starts (k + 1,),
+        # Omega_k (k,), s_k A_k (k, 3), A_k as drawn (k, 3), s_k (k,)
+        self._starts = np.zeros(1)
+        self._omegas = np.zeros(0)
+        self._amps = np.zeros((0, 3))
+        self._raw = np.zeros((0, 3))
+        self._signs = np.zeros(0)
+        self._lists: tuple | None = None  # (starts, omegas, amps) as lists for the per-call path, built on use
         self._i = 0
-        self._arrays: tuple = (0,)  # (intervals covered, then their arrays: built by _series when needed)
         self._extend()
 
     def _extend(self) -> None:
@@ -350,30 +354,36 @@ class RandomSinusoid(Component):
         near = np.maximum(1.0, np.round(2.0 * lengths * self.freq[1]))
         lo, hi = np.where(none, near, lo), np.where(none, near, hi)
         half_waves = lo + np.minimum(np.trunc(pick * (hi - lo + 1.0)), hi - lo)
-        self._omegas.extend((math.pi * half_waves / lengths).tolist())
-        starts = np.add.accumulate(np.concatenate(([self._starts[-1]], lengths)))  # sequential, as t += L
-        self._starts.extend(starts[1:].tolist())
-        self._raw.extend(amps.tolist())  # (rows as lists: no tuple made per interval)
-        self._signs.extend(signs.tolist())
-        self._amps.extend((amps * signs[:, None]).tolist())
+        starts = np.add.accumulate(np.concatenate((self._starts[-1:], lengths)))  # sequential, as t += L
+        self._starts = np.concatenate((self._starts, starts[1:]))
+        self._omegas = np.concatenate((self._omegas, math.pi * half_waves / lengths))
+        self._raw = np.concatenate((self._raw, amps))
+        self._signs = np.concatenate((self._signs, signs))
+        self._amps = np.concatenate((self._amps, amps * signs[:, None]))
+        self._lists = None
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""
         while self._starts[-1] <= until_s:
             self._extend()
-        k = bisect.bisect_right(self._starts, until_s)
-        return (np.array(self._starts[:k]), np.array(self._raw[:k]), np.array(self._signs[:k]),
-                np.array(self._omegas[:k]))
+        k = int(np.searchsorted(self._starts, until_s, side="right"))
+        return (self._starts[:k].copy(), self._raw[:k].copy(), self._signs[:k].copy(), self._omegas[:k].copy())
 
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
-        starts = self._starts
+        lists = self._lists
+        if lists is None:
+            lists = self._lists = (self._starts.tolist(), self._omegas.tolist(), self._amps.tolist())
+        starts, omegas, amps = lists
         i = self._i
         if not (starts[i] <= tau < starts[i + 1]):
-            while starts[-1] <= tau:
-                self._extend()
+            if starts[-1] <= tau:
+                while self._starts[-1] <= tau:
+                    self._extend()
+                starts, omegas, amps = self._lists = (self._starts.tolist(), self._omegas.tolist(),
+                                                      self._amps.tolist())
             i = self._i = bisect.bisect_right(starts, tau) - 1
-        s = math.sin(self._omegas[i] * (tau - starts[i]))
-        a = self._amps[i]
+        s = math.sin(omegas[i] * (tau - starts[i]))
+        a = amps[i]
         m = self.mean
         v0, v1, v2 = m[0] + a[0] * s, m[1] + a[1] * s, m[2] + a[2] * s
         c = self.clip
@@ -391,14 +401,10 @@ class RandomSinusoid(Component):
             return np.zeros((0, 3))
         while self._starts[-1] <= tau.max():
             self._extend()
-        if self._arrays[0] != len(self._starts):
-            clip = self.clip or ((0.0, 0.0),) * 3
-            self._arrays = (len(self._starts), np.array(self._starts), np.array(self._omegas), np.array(self._amps),
-                            np.array(self.mean), np.array([c[0] for c in clip]), np.array([c[1] for c in clip]))
-        _, starts, omegas, amps, mean, lo, hi = self._arrays
+        mean, lo, hi = self._bounds
         out = np.empty((len(tau), 3))
-        self._i = sinusoid_series(np.ascontiguousarray(tau, dtype=np.float64), starts, omegas, amps, mean, lo, hi,
-                                  self.clip is not None, self._i, out)
+        self._i = sinusoid_series(np.ascontiguousarray(tau, dtype=np.float64), self._starts, self._omegas,
+                                  self._amps, mean, lo, hi, self.clip is not None, self._i, out)
         return out
 
 
