@@ -21,6 +21,8 @@ A record is `{"seed": s, "metrics": {...}}` or, for a flight that raised, `{"see
 from __future__ import annotations
 
 import copy
+import gc
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,6 +81,28 @@ def error_record(seed: int, exc: BaseException) -> dict:
                                     "message": text.splitlines()[0] if text else type(exc).__name__}}
 
 
+_heap_frozen = False
+
+
+def _freeze_worker_heap() -> None:
+    """Once per campaign worker process, after its first flight: what is alive then (imports, the compiled
+    kernels, dask's worker) goes to the collector's permanent generation (gc.freeze), so the full collections a
+    flight's allocations trigger no longer walk it. Only in a dask worker (never in the caller's process),
+    and only with SITL_CAMPAIGN_GC_FREEZE unset or 1."""
+    global _heap_frozen
+    if _heap_frozen or os.environ.get("SITL_CAMPAIGN_GC_FREEZE", "1") != "1":
+        return
+    _heap_frozen = True
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return
+    gc.collect()
+    gc.freeze()
+
+
 def fly_batch(spec: FlightSpec, seeds: list[int], fly: Callable[[FlightSpec, int], dict] | None = None) -> list[dict]:
     """Fly `seeds` one after the other in this process; one record per seed, in the order given.
 
@@ -94,6 +118,7 @@ def fly_batch(spec: FlightSpec, seeds: list[int], fly: Callable[[FlightSpec, int
                 if prepared is None:
                     prepared = _Prepared(spec)
                 metrics = prepared.fly(seed)
+                _freeze_worker_heap()
             records.append({"seed": seed, "metrics": metrics})
         except Exception as exc:  # a flight that raises is recorded; the batch goes on
             records.append(error_record(seed, exc))

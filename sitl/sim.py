@@ -285,7 +285,7 @@ class SampleCollector:
             elif p.sensing:
                 seen = True
                 if p.in_mission:
-                    r = p.rows
+                    r = p.kinematic_rows
                     parts.append((r[:, 1:4], r[:, 7:11], r[:, 66:69], r[:, 72:76]))
         if not seen:
             return None

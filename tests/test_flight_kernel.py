@@ -130,6 +130,10 @@ def test_whole_pid_flight_equals_the_reference_bit_for_bit(wind, seed):
     """(tests/test_compiled_core.py flies a third seed, Table III seed 5, through the same path.)"""
     (sa, ca), (sb, cb) = _flight("python", wind, seed), _flight("numba", wind, seed)
     ma, mb = (run_metrics(sim, col, 0.0, "paper") for sim, col in ((sa, ca), (sb, cb)))  # blocks, then objects
+    xa, xb = ca.series(), cb.series()  # objects only; blocks and the objects of the uncovered steps
+    for f in fields(xa):
+        a, b = getattr(xa, f.name), getattr(xb, f.name)
+        assert a == b if f.name == "stage" else (a.dtype == b.dtype and np.array_equal(a, b)), f.name
     fk = sb._period_step.__self__
     assert isinstance(fk, FlightKernel) and sa._period_step is None
     assert fk.steps > 0.99 * sb.step_index  # nearly all of the flight ran in compiled stretches

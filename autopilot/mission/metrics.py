@@ -103,18 +103,30 @@ def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
     """(stage, first index, index after the last) for the runs of one stage among window indices."""
     if len(idx) == 0:
         return []
-    names = np.asarray(s.stage, dtype=object)[idx]
-    # a run ends where the stage changes or the window skips an index
-    cut = np.nonzero((names[1:] != names[:-1]) | (np.diff(idx) != 1))[0] + 1
+    if idx[-1] - idx[0] + 1 == len(idx):  # one run of indices (the usual window): cut where the stage changes
+        names = np.asarray(s.stage[idx[0]:idx[-1] + 1], dtype=object)
+        cut = np.nonzero(names[1:] != names[:-1])[0] + 1
+    else:
+        names = np.asarray(s.stage, dtype=object)[idx]
+        # a run ends where the stage changes or the window skips an index
+        cut = np.nonzero((names[1:] != names[:-1]) | (np.diff(idx) != 1))[0] + 1
     first = [0, *cut.tolist()]
     last = [*cut.tolist(), len(idx)]
     return [(str(names[a]), int(idx[a]), int(idx[b - 1]) + 1) for a, b in zip(first, last, strict=True)]
 
 
+def _selector(idx: np.ndarray):
+    """The window's indices as a slice when they are one run (views, no gather: the same numbers), else idx."""
+    if len(idx) and idx[-1] - idx[0] + 1 == len(idx):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level: float | None) -> float | None:
     if len(idx) == 0:
         return None
-    f = np.linalg.norm(s.wind_mps[idx], axis=1)
+    sel = _selector(idx)
+    f = np.linalg.norm(s.wind_mps[sel], axis=1)
     peak = float(f.max())
     if peak <= 1e-9:
         return None
@@ -123,7 +135,7 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
         calm = dev3[f < 0.05 * peak]
         calm_level = float(np.median(calm)) if len(calm) else float(np.sqrt(np.mean(dev3 ** 2)))
     thresh = 2.0 * max(calm_level, 1e-3)
-    t = s.t_s[idx]
+    t = s.t_s[sel]
     hold_s = 1.0
     k = k0
     # first the deviation has to grow (the disturbance acts), then come back under the threshold
@@ -147,18 +159,19 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
 def compute_metrics(s: FlightSeries, meta: dict) -> dict:
     """The metrics dict of contracts.md for the series `s` and the run's identity in `meta`."""
     idx = np.nonzero(s.in_mission)[0]
-    ref = s.ref_pos_m[idx].copy()
+    sel = _selector(idx)
+    ref = np.array(s.ref_pos_m[sel])
     # the final descent's reference goes on below the ground until contact; the plan ends on the ground
     np.maximum(ref[:, 2], 0.0, out=ref[:, 2])
-    d = s.pos_m[idx] - ref
-    chi = s.heading_rad[idx]
+    d = s.pos_m[sel] - ref
+    chi = s.heading_rad[sel]
     c, sn = np.cos(chi), np.sin(chi)
     path = np.stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1) if len(idx) \
         else np.zeros((0, 3))
     att = np.zeros((len(idx), 3))
     if len(idx):
-        att[:, 0:2] = s.euler_rad[idx, 0:2] - s.att_sp_rad[idx, 0:2]
-        att[:, 2] = _wrap(s.euler_rad[idx, 2] - s.ref_yaw_rad[idx])
+        att[:, 0:2] = s.euler_rad[sel, 0:2] - s.att_sp_rad[sel, 0:2]
+        att[:, 2] = _wrap(s.euler_rad[sel, 2] - s.ref_yaw_rad[sel])
     dev3 = np.linalg.norm(d, axis=1) if len(idx) else np.zeros(0)
     airborne = ~s.on_ground
     rpm = s.rotor_radps[airborne] * RPM_PER_RADPS
@@ -168,7 +181,7 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         t_end = float(s.t_s[seg_list[k + 1][1]]) if k + 1 < len(seg_list) else float(s.t_s[b - 1])
         dd = s.pos_m[a:b] - np.column_stack([s.ref_pos_m[a:b, :2], np.maximum(s.ref_pos_m[a:b, 2], 0.0)])
         segs.append({"name": name, "t_start": float(s.t_s[a]), "t_end": t_end, "deviation_m": _stats(dd)})
-    u_abs = np.abs(s.u[idx]) if len(idx) else np.zeros((0, 4))
+    u_abs = np.abs(s.u[sel]) if len(idx) else np.zeros((0, 4))
     last = len(s.t_s) - 1
     landed = bool(len(s.t_s) and s.on_ground[last] and airborne.any())
     if len(s.t_s):
@@ -189,7 +202,7 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         "path_deviation_m": {k: v for k, v in _stats(path).items() if k in ("mean_abs", "max_abs")},
         "attitude_deviation_rad": {k: v for k, v in _stats(att).items() if k in ("mean_abs", "max_abs")},
         "u_mean_abs": [float(x) for x in u_abs.mean(axis=0)] if len(idx) else [None] * 4,
-        "u1_mean_n": float(s.u[idx, 0].mean()) if len(idx) else None,
+        "u1_mean_n": float(np.ascontiguousarray(s.u[sel, 0]).mean()) if len(idx) else None,
         "rotor_rpm": {"min": float(rpm.min()) if rpm.size else None, "max": float(rpm.max()) if rpm.size else None},
         "segments": segs,
         "recovery_time_s": recovery_time(s, idx, dev3, meta.get("calm_level_m")),

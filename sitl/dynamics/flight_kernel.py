@@ -89,6 +89,7 @@ from sitl.dynamics.stretch_kernel import (
     SNAP_N,
     SV_N,
     WIND_BLOCK,
+    fill_geodetic,
     fly_stretch,
 )
 from sitl.sensors import compiled as SC
@@ -151,9 +152,10 @@ class FlightKernel:
         sim = self.sim
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
-                    self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp, self.geo,
+                    self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp,
                     KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
                     self.pid_i, self.mix_f, self.sl, self.sv, 0)
+        fill_geodetic(self.smp[:0], self.geo)
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
@@ -292,7 +294,7 @@ class FlightKernel:
         k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                             self.rd, self.ref, bw, bm, ck, winds, self.wind_last, smp,
-                                            self.geo, kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
+                                            kind, mem, mcfg, int(self.sensing), *sensing, qpd, ws,
                                             self.pid_i, self.mix_f, sl, self.sv, int(disarmed))
         self.last_reason = reason
         self.exits[reason] += 1
@@ -422,7 +424,7 @@ class FlightKernel:
         ns = len(rows)
         block = SampleBlock(rows, ref.stage, ref.leg, ref.heading_rad, sim.autopilot.mode,
                             in_mission, self.ctrl.stretch_internals() if self.mpc and armed else None,
-                            sim.estimator.flags() if self.sensing else None, armed)
+                            sim.estimator.flags() if self.sensing else None, armed, geo=self.geo)
         records = None
         for sink in sim.sinks:
             on_block = getattr(sink, "on_block", None)

@@ -16,15 +16,44 @@ class SampleBlock:
     constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
     arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
 
-    __slots__ = ("rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags", "armed")
+    __slots__ = ("_rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags", "armed",
+                 "_geo")
 
     def __init__(self, rows: np.ndarray, stage: str, leg: int, heading_rad: float, mode: str,
-                 in_mission: bool, mpc: dict | None = None, est_flags: int | None = None, armed: bool = True) -> None:
-        self.rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
+                 in_mission: bool, mpc: dict | None = None, est_flags: int | None = None, armed: bool = True,
+                 geo: np.ndarray | None = None) -> None:
+        self._rows, self.stage, self.leg, self.heading_rad = rows, stage, leg, heading_rad
         self.mode, self.in_mission = mode, in_mission
         self.mpc = mpc  # pid-mpc: AdaptivePidMpc.stretch_internals (its gains; each row has its last solve)
         self.est_flags = est_flags  # realistic sensing: ESTIMATOR_STATUS_FLAGS (all valid over a stretch)
         self.armed = armed  # False: a stretch on the pad or after the auto-disarm (rows without internals)
+        # the kernel's geodetic parameters while the rows' lat lon alt (52-54) are still to fill (None: filled)
+        self._geo = geo
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The rows, every column filled (lat lon alt computed on first read: stretch_kernel.fill_geodetic)."""
+        if self._geo is not None:
+            from sitl.dynamics.stretch_kernel import fill_geodetic
+
+            fill_geodetic(self._rows, self._geo)
+            self._geo = None
+        return self._rows
+
+    @property
+    def kinematic_rows(self) -> np.ndarray:
+        """The rows without waiting for lat lon alt: what the metrics and the estimation error read."""
+        return self._rows
+
+    def __getstate__(self):  # (to the log writer's process: the rows complete, it has no compiled code)
+        rows = self.rows
+        return (rows, *(getattr(self, k) for k in self.__slots__[1:-1]))
+
+    def __setstate__(self, state) -> None:
+        self._rows = state[0]
+        for k, v in zip(self.__slots__[1:-1], state[1:], strict=True):
+            setattr(self, k, v)
+        self._geo = None
 
     @property
     def sensing(self) -> bool:
@@ -32,7 +61,7 @@ class SampleBlock:
         return self.est_flags is not None
 
     def __len__(self) -> int:
-        return len(self.rows)
+        return len(self._rows)
 
     def records(self) -> list[FlightSample]:
         """Built column by column: the tuples and the objects are made by C loops, not per-row bytecode."""
@@ -67,7 +96,7 @@ class SampleBlock:
         """Views of the rows' columns (FlightSeries.concat copies them once; the rows are never written again)."""
         from autopilot.mission.metrics import FlightSeries
 
-        r, n = self.rows, len(self.rows)
+        r, n = self._rows, len(self._rows)
         return FlightSeries(
             t_s=r[:, 0], pos_m=r[:, 1:4], ref_pos_m=r[:, 18:21], euler_rad=r[:, 11:14], att_sp_rad=r[:, 28:31],
             ref_yaw_rad=r[:, 27], heading_rad=np.full(n, self.heading_rad), u=r[:, 37:41], rotor_radps=r[:, 41:45],
@@ -104,7 +133,7 @@ def series_of_parts(parts: list):
         n = len(p)
         lengths.append(n)
         if isinstance(p, SampleBlock):
-            rows.append(p.rows[:, :_METRIC_WIDTH])
+            rows.append(p.kinematic_rows[:, :_METRIC_WIDTH])
             heading.append(p.heading_rad)
             in_mission.append(p.in_mission)
             stage.append((p.stage,) * n)

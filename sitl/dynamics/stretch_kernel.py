@@ -159,7 +159,7 @@ def _solved(mem, sl, sv, status, elapsed_s):
 # that are not inlined count references on their own
 @njit(cache=True, nogil=True, _nrt=False)
 def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, pv, clock, pp, ps, el, ctl, rd,
-                ref, bw, bm, ck, winds, wind_last, smp, geo, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
+                ref, bw, bm, ck, winds, wind_last, smp, kind, mem, mcfg, sensing, sp, ss, nk, gq, last,
                 n_imu, n_gps, n_baro, n_mag, sgeo, ep, es, x, P, hist, snap, snap_nk, snap_p, ew, qpd, ws, pid_i,
                 mix_f, sl, sv, disarmed):
     """Physics steps k0 .. k_end - 1 (k0 a control step) until an exit; returns (next step, samples, reason,
@@ -323,7 +323,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     row[41 + i] = s[13 + i]
                     row[45 + i] = ctl[i]
                 row[49], row[50], row[51] = ctl[11], ctl[12], ctl[13]
-                C.to_geodetic(geo, geo[16], s[0], s[1], s[2], row, 52)
+                # (lat lon alt 52-54: filled when the rows are read, SampleBlock.rows: fill_geodetic)
                 row[55] = 1.0 if disarmed else ck[23]  # (no internals in the log)
                 for i in range(10):
                     row[56 + i] = ctl[14 + i]
@@ -361,6 +361,17 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             sensed = -1
         # else the reference takes it from its control on, on this reading (Simulation.presensed)
     return k, ns, reason, sensed == k
+
+
+@njit(cache=True, nogil=True)
+def fill_geodetic(rows, geo):
+    """The sample rows' lat, lon, alt (columns 52-54) from their positions (columns 1-3): the kernel leaves them
+    to whoever reads the rows (the metrics do not), with the arithmetic the kernel's step used (C.to_geodetic,
+    geo = LocalFrame.geodetic_params() and 3.0)."""
+    three = geo[16]
+    for r in range(rows.shape[0]):
+        row = rows[r]
+        C.to_geodetic(geo, three, row[1], row[2], row[3], row, 52)
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
