@@ -34,8 +34,8 @@ from autopilot.navigator import Touchdown
 # PID parameters
 (P_POS_P, P_POS_D, P_POS_I, P_Z_P, P_Z_D, P_Z_I, P_ATT_P, P_ATT_D, P_ATT_I, P_YAW_P, P_YAW_D, P_YAW_I, P_I_LIM,
  P_TILT, P_LIM_R, P_LIM_P, P_LIM_Y, P_MASS, P_ARM, P_KF, P_KM, P_IXX, P_IYY, P_IZZ, P_WMIN, P_WMAX, P_G, P_FMAX,
- P_TWO, P_HEADROOM) = range(30)
-PP_N = 30
+ P_TWO, P_HEADROOM, P_TAN_TILT) = range(31)
+PP_N = 31  # (P_TAN_TILT: math.tan of P_TILT, the value the reference computes at each step, computed once)
 PS_N = 12
 EL_SEGMENT, EL_HOLD, EL_TOUCHDOWN = 0.0, 1.0, 2.0
 EL_N = 27  # kind, t0, T, cx 3-8, cy 9-14, cz 15-20, T_yaw, yaw0, yaw1, hold/touchdown yaw 25, touchdown speed 26
@@ -47,7 +47,8 @@ def pack_pid(ctrl) -> np.ndarray:
     g, af = ctrl.gains, ctrl.af
     return np.array([g.pos_p, g.pos_d, g.pos_i, g.z_p, g.z_d, g.z_i, g.att_p, g.att_d, g.att_i, g.yaw_p, g.yaw_d,
                      g.yaw_i, g.i_lim, g.tilt_max_rad, *ctrl.att_lim, af.mass_kg, af.arm_m, af.kf, af.km, af.ixx,
-                     af.iyy, af.izz, af.w_min_radps, af.w_max_radps, af.g_mps2, af.f_max_n, 2.0, YAW_HEADROOM],
+                     af.iyy, af.izz, af.w_min_radps, af.w_max_radps, af.g_mps2, af.f_max_n, 2.0, YAW_HEADROOM,
+                     math.tan(g.tilt_max_rad)],
                     dtype=np.float64)
 
 
@@ -380,7 +381,7 @@ def pid_from_acceleration(pp, ps, rd, ref, ax, ay, az, yaw_rate, dt, on_ground, 
     if azg < 0.1 * grav:
         azg = 0.1 * grav
     axy = hypot2(ax, ay)
-    axy_max = azg * math.tan(pp[P_TILT])
+    axy_max = azg * pp[P_TAN_TILT]
     if axy > axy_max:
         k = axy_max / axy
         ax, ay = ax * k, ay * k

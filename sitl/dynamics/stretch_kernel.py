@@ -176,6 +176,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     p_saved = False  # whether the last sensed step saved the covariance (it may change P)
     reason = EXIT_WINDOW
     want = ck[13] != 0.0
+    read_k = -1  # the step whose state the reading rd holds (ideal sensing: its Euler angles are the sample's)
     # the next control and sample steps (k % ctrl_div == 0, k % sample_div == 0) counted, not divided for
     next_ctrl = k0 + (ctrl_div - k0 % ctrl_div) % ctrl_div
     next_sample = k0 + (sample_div - k0 % sample_div) % sample_div
@@ -205,6 +206,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     break
             else:
                 _read(s, a, clock, rd)
+                read_k = k
             grounded = rd[19] != 0.0
             landed = ck[14] != 0.0
             # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
@@ -311,7 +313,10 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 row[0] = t
                 for i in range(13):
                     row[1 + i if i < 10 else 4 + i] = s[i]
-                C.quat_to_euler(s[6], s[7], s[8], s[9], row, 11)
+                if read_k == k:  # (the same state through the same function: the reading's angles)
+                    row[11], row[12], row[13] = rd[10], rd[11], rd[12]
+                else:
+                    C.quat_to_euler(s[6], s[7], s[8], s[9], row, 11)
                 row[17] = a[10]
                 for i in range(10):
                     row[18 + i] = ref[i]
