@@ -83,6 +83,7 @@ from sitl.dynamics.stretch_kernel import (
     KIND_PID,
     MAX_STRETCH,
     NS,
+    NS_PID,
     OPEN_STRETCH,
     RD_N,
     SL_N,
@@ -290,7 +291,9 @@ class FlightKernel:
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
         # this stretch's sample rows: a fresh buffer the block keeps (no copy); the warm-up's when none is taken
-        smp = np.empty((bound // max(sim.sample_div, 1) + 2, NS)) if sim.sinks else self.smp
+        # (a PID flight with ideal sensing writes no column past NS_PID: narrower rows, less memory to touch)
+        smp = np.empty((bound // max(sim.sample_div, 1) + 2, NS if self.mpc or self.sensing else NS_PID)) \
+            if sim.sinks else self.smp
         k, ns, reason, sensed = fly_stretch(k0, k0 + bound, dt, sim.ctrl_div, sim.sample_div, dt * sim.ctrl_div,
                                             mode, quad.s, quad.a, quad.pv, self.clock, self.pp, ps, elv, self.ctl,
                                             self.rd, self.ref, bw, bm, ck, winds, self.wind_last, smp,
