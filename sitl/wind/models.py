@@ -7,7 +7,6 @@ only; random draws are made up front (or in blocks) from a seeded numpy Generato
 
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
@@ -303,7 +302,7 @@ class RandomSinusoid(Component):
     position_free = True
 
     __slots__ = ("mean", "amp_mean", "amp_sigma", "interval", "freq", "clip", "_rng", "_seed_rng",
-                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_lists", "_bounds")
+                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_cur", "_bounds")
 
     BLOCK = 256
 
@@ -332,8 +331,8 @@ class RandomSinusoid(Component):
         self._amps = np.zeros((0, 3))
         self._raw = np.zeros((0, 3))
         self._signs = np.zeros(0)
-        self._lists: tuple | None = None  # (starts, omegas, amps) as lists for the per-call path, built on use
         self._i = 0
+        self._cur: tuple | None = None
         self._extend()
 
     def _extend(self) -> None:
@@ -360,7 +359,6 @@ class RandomSinusoid(Component):
         self._raw = np.concatenate((self._raw, amps))
         self._signs = np.concatenate((self._signs, signs))
         self._amps = np.concatenate((self._amps, amps * signs[:, None]))
-        self._lists = None
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""
@@ -370,20 +368,16 @@ class RandomSinusoid(Component):
         return (self._starts[:k].copy(), self._raw[:k].copy(), self._signs[:k].copy(), self._omegas[:k].copy())
 
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
-        lists = self._lists
-        if lists is None:
-            lists = self._lists = (self._starts.tolist(), self._omegas.tolist(), self._amps.tolist())
-        starts, omegas, amps = lists
-        i = self._i
-        if not (starts[i] <= tau < starts[i + 1]):
-            if starts[-1] <= tau:
-                while self._starts[-1] <= tau:
-                    self._extend()
-                starts, omegas, amps = self._lists = (self._starts.tolist(), self._omegas.tolist(),
-                                                      self._amps.tolist())
-            i = self._i = bisect.bisect_right(starts, tau) - 1
-        s = math.sin(omegas[i] * (tau - starts[i]))
-        a = amps[i]
+        cur = self._cur  # (t_k, t_k+1, Omega_k, s_k A_k) of the interval used last, as floats
+        if cur is None or not (cur[0] <= tau < cur[1]):
+            starts = self._starts
+            while starts[-1] <= tau:
+                self._extend()
+                starts = self._starts
+            i = self._i = int(np.searchsorted(starts, tau, side="right")) - 1
+            cur = self._cur = (starts[i].item(), starts[i + 1].item(), self._omegas[i].item(), self._amps[i].tolist())
+        t0, _, omega, a = cur
+        s = math.sin(omega * (tau - t0))
         m = self.mean
         v0, v1, v2 = m[0] + a[0] * s, m[1] + a[1] * s, m[2] + a[2] * s
         c = self.clip
