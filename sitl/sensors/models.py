@@ -32,21 +32,28 @@ class _Normals:
 
     Blocks may be drawn ahead (`rows`, for the compiled sensors of a stretch): the model's generator serves
     nothing else once the model is built, so a block drawn early holds the numbers it would have held when
-    drawn on demand, and the draws are the same, in the same order, either way."""
+    drawn on demand, and the draws are the same, in the same order, either way. The block in use and those
+    drawn ahead lie in one array (`buf`: rows 0 .. BLOCK - 1 the block in use), the blocks ahead drawn straight
+    into it (standard_normal(out=...): the generator's numbers in its order, as block after block), so a
+    stretch reads them without a copy and a block used up is dropped from the front as a view."""
 
-    __slots__ = ("rng", "n", "arr", "block", "k", "ahead", "_rows", "_singles")
+    __slots__ = ("rng", "n", "buf", "block", "k", "_singles")
 
     def __init__(self, rng: np.random.Generator, n: int) -> None:
         self.rng, self.n = rng, n
-        self.arr: np.ndarray | None = None  # the block in use (the compiled sensors read its rows, k on)
-        self.block: list | None = None  # arr as lists (made at the first draw from it)
-        self.k = BLOCK
-        self.ahead: list[np.ndarray] = []  # the blocks after arr, drawn ahead of need, in order
-        self._rows: tuple | None = None  # (arr, len(ahead), their rows as one array)
-        self._singles = 0  # draws from arr since it was last (re)entered, each converted as its own row
+        self.buf: np.ndarray | None = None  # the block in use, then the blocks drawn ahead of need, in order
+        self.block: list | None = None  # the block in use as lists (made at the first draw from it)
+        self.k = BLOCK  # the next draw's row in the block in use
+        self._singles = 0  # draws from the block since it was last (re)entered, each converted as its own row
+
+    @property
+    def arr(self) -> np.ndarray | None:
+        """The block in use (the compiled sensors read its rows, k on)."""
+        return None if self.buf is None else self.buf[:BLOCK]
 
     def _next(self) -> None:
-        self.arr = self.ahead.pop(0) if self.ahead else self.rng.standard_normal((BLOCK, self.n))
+        buf = self.buf
+        self.buf = buf[BLOCK:] if buf is not None and len(buf) > BLOCK else self.rng.standard_normal((BLOCK, self.n))
         self.block = None
         self._singles = 0
         self.k = 0
@@ -57,10 +64,10 @@ class _Normals:
         if self.block is None:
             if self._singles < _SINGLES:  # a few draws between compiled stretches: this row alone
                 self._singles += 1
-                row = self.arr[self.k].tolist()
+                row = self.buf[self.k].tolist()
                 self.k += 1
                 return row
-            self.block = self.arr.tolist()  # a run of draws (the step-by-step loop): the block once
+            self.block = self.buf[:BLOCK].tolist()  # a run of draws (the step-by-step loop): the block once
         row = self.block[self.k]
         self.k += 1
         return row
@@ -70,13 +77,15 @@ class _Normals:
         least `need` rows from k on (more blocks drawn ahead as needed)."""
         if self.k >= BLOCK:
             self._next()
-        while BLOCK * (1 + len(self.ahead)) - self.k < need:
-            self.ahead.append(self.rng.standard_normal((BLOCK, self.n)))
-        c = self._rows
-        if c is None or c[0] is not self.arr or c[1] != len(self.ahead):
-            rows = np.concatenate([self.arr, *self.ahead]) if self.ahead else self.arr
-            c = self._rows = (self.arr, len(self.ahead), rows)
-        return c[2]
+        buf = self.buf
+        have = len(buf)
+        if have - self.k < need:
+            more = -(-(need - (have - self.k)) // BLOCK) * BLOCK
+            grown = np.empty((have + more, self.n))
+            grown[:have] = buf
+            self.rng.standard_normal(out=grown[have:])
+            self.buf = buf = grown  # (the block in use keeps its numbers: self.block stays valid)
+        return buf
 
     def consumed(self, k_rows: int) -> None:
         """The draws taken from `rows()` up to row k_rows (the next draw is row k_rows): as many draws taken
@@ -85,10 +94,11 @@ class _Normals:
         if b == 0:
             self.k = k_rows
             return
-        if b > len(self.ahead):  # every row taken (k_rows == all of them): the next draw needs a new block
-            self.arr, self.ahead, self.k = (self.ahead[-1] if self.ahead else self.arr), [], BLOCK
+        buf = self.buf
+        if b * BLOCK >= len(buf):  # every row taken (k_rows == all of them): the next draw needs a new block
+            self.buf, self.k = buf[len(buf) - BLOCK:], BLOCK
         else:
-            self.arr, self.ahead, self.k = self.ahead[b - 1], self.ahead[b:], k_rows - b * BLOCK
+            self.buf, self.k = buf[b * BLOCK:], k_rows - b * BLOCK
         self.block = None
         self._singles = 0
 
