@@ -127,6 +127,42 @@ def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back):
 
 
 @njit(cache=True, inline="always")
+def _snapshot_save(ss, last, es, x, rd, hist, nk, snap, snap_nk, full):
+    """_snapshot(back=False) of the reading and measurements only, unless `full`: the rest is read back only at a
+    step that is taken back, and a step is taken back only at the stretch's first control step or when the
+    estimator hands it back (EXIT_SENSING), which `_may_hand_back` tells before the sensing runs. The reading and
+    measurements from before the step are read at any step the stretch stops after (FlightKernel._unpack_sensing)."""
+    o = ss.shape[0]
+    if full:
+        _swap(snap, 0, ss, False)
+    o = _swap(snap, o, last, False)
+    if full:
+        _swap(snap, o, es, False)
+        _swap(snap, o + es.shape[0], x, False)
+    o = _swap(snap, o + es.shape[0] + x.shape[0], rd, False)
+    if full:
+        r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
+        for i in range(hist.shape[1]):
+            snap[o + i] = hist[r, i]
+        for i in range(4):
+            snap_nk[i] = nk[i]
+
+
+@njit(cache=True, inline="always")
+def _may_hand_back(ss, gq, ep, es, t):
+    """Whether ekf_step at IMU time t may return 1 (the reference's step), from the state before the sensing:
+    a GPS fix may arrive (its checks may fail), or with none the validity timeouts may already be out (without a
+    fix only the baro's time moves, and only forward: if they hold before the step they hold after it)."""
+    if t >= ss[SC.S_GPS_NEXT] - 1e-9:
+        return True
+    if ss[SC.S_COUNT] > 0 and gq[int(ss[SC.S_HEAD]), 0] <= t + 1e-9:
+        return True
+    tout = ep[EC.P_TOUT]
+    return not (t - es[EC.S_TPOS] < tout and t - es[EC.S_TVEL] < tout and t - es[EC.S_THGT] < tout
+                and t - es[EC.S_TGPS] < EC.E.GPS_TIMEOUT_S)
+
+
+@njit(cache=True, inline="always")
 def _snapshot_p(P, snap_p, back):
     """The covariance into its snapshot, or back: only at a step whose estimation may change it
     (ekf_compiled.may_change_p)."""
@@ -196,10 +232,11 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                 if SC.sense_blocked(sp, ss, nk, gq, tc, n_imu, n_gps, n_baro, n_mag):
                     reason = EXIT_NOISE  # more normals than drawn ahead (or a ring slot): the reference's step
                     break
-                _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False)
+                full = k == k0 or _may_hand_back(ss, gq, ep, es, tc)  # (a step that may be taken back)
+                _snapshot_save(ss, last, es, x, rd, hist, nk, snap, snap_nk, full)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
-                p_saved = EC.may_change_p(es, last, got)
+                p_saved = full and EC.may_change_p(es, last, got)
                 if p_saved:
                     _snapshot_p(P, snap_p, False)
                 if EC.ekf_step(ep, es, x, P, hist, last, got, tc, a[10] != 0.0, rd, ew) != 0:
