@@ -13,8 +13,8 @@ from sitl.sample import FlightSample
 
 class SampleBlock:
     """Consecutive samples of one compiled stretch as the kernel wrote them (rows of NS columns) with what is
-    constant over the stretch. `records()`: the reference's FlightSample objects; `series()`: the metrics'
-    arrays (autopilot/mission/metrics.py), the same numbers without the objects."""
+    constant over the stretch. `records()`: the reference's FlightSample objects; `series_of_parts` reads the
+    metrics' arrays (autopilot/mission/metrics.py) from the rows, the same numbers without the objects."""
 
     __slots__ = ("_rows", "stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags", "armed",
                  "_geo")
@@ -45,15 +45,15 @@ class SampleBlock:
         """The rows without waiting for lat lon alt: what the metrics and the estimation error read."""
         return self._rows
 
+    _STATE = ("stage", "leg", "heading_rad", "mode", "in_mission", "mpc", "est_flags", "armed")
+
     def __getstate__(self):  # (to the log writer's process: the rows complete, it has no compiled code)
-        rows = self.rows
-        return (rows, *(getattr(self, k) for k in self.__slots__[1:-1]))
+        return (self.rows, *(getattr(self, k) for k in self._STATE))
 
     def __setstate__(self, state) -> None:
-        self._rows = state[0]
-        for k, v in zip(self.__slots__[1:-1], state[1:], strict=True):
+        self._rows, self._geo = state[0], None
+        for k, v in zip(self._STATE, state[1:], strict=True):
             setattr(self, k, v)
-        self._geo = None
 
     @property
     def sensing(self) -> bool:
@@ -91,17 +91,6 @@ class SampleBlock:
             _z(c[28], c[29], c[30]), rep(self.stage), rep(self.leg), rep(self.heading_rad), _z(c[31], c[32], c[33]),
             _z(c[34], c[35], c[36]), _z(c[37], c[38], c[39], c[40]), _z(c[41], c[42], c[43], c[44]),
             _z(c[45], c[46], c[47], c[48]), rep(self.armed), rep(self.mode), rep(self.in_mission), internals, *sensing))
-
-    def series(self):
-        """Views of the rows' columns (FlightSeries.concat copies them once; the rows are never written again)."""
-        from autopilot.mission.metrics import FlightSeries
-
-        r, n = self._rows, len(self._rows)
-        return FlightSeries(
-            t_s=r[:, 0], pos_m=r[:, 1:4], ref_pos_m=r[:, 18:21], euler_rad=r[:, 11:14], att_sp_rad=r[:, 28:31],
-            ref_yaw_rad=r[:, 27], heading_rad=np.full(n, self.heading_rad), u=r[:, 37:41], rotor_radps=r[:, 41:45],
-            wind_mps=r[:, 31:34], on_ground=r[:, 17] != 0.0, in_mission=np.full(n, self.in_mission, dtype=bool),
-            stage=[self.stage] * n)
 
 
 # the row columns the metrics read (FlightSeries' arrays): FlightSample field -> first column, width
@@ -148,11 +137,10 @@ def series_of_parts(parts: list):
         return np.concatenate([np.full(n, v, dtype=dtype) if np.ndim(v) == 0 else v
                                for n, v in zip(lengths, values, strict=True)]) if values else np.zeros(0, dtype)
 
-    return FlightSeries(
-        t_s=r[:, 0], pos_m=r[:, 1:4], ref_pos_m=r[:, 18:21], euler_rad=r[:, 11:14], att_sp_rad=r[:, 28:31],
-        ref_yaw_rad=r[:, 27], heading_rad=per_sample(heading, float), u=r[:, 37:41], rotor_radps=r[:, 41:45],
-        wind_mps=r[:, 31:34], on_ground=r[:, 17] != 0.0, in_mission=per_sample(in_mission, bool),
-        stage=list(itertools.chain.from_iterable(stage)))
+    columns = {name: r[:, c] if w == 1 else r[:, c:c + w] for name, c, w in _METRIC_COLUMNS}
+    columns["on_ground"] = columns["on_ground"] != 0.0
+    return FlightSeries(**columns, heading_rad=per_sample(heading, float), in_mission=per_sample(in_mission, bool),
+                        stage=list(itertools.chain.from_iterable(stage)))
 
 
 def _z(*columns):
