@@ -99,12 +99,20 @@ def _stats(d: np.ndarray) -> dict:
             "rms": np.sqrt(sq.mean(axis=1)).tolist(), "rms_3d": float(np.sqrt((sq[0] + sq[1] + sq[2]).mean()))}
 
 
+def _selector(idx: np.ndarray):
+    """The window's indices as a slice when they are one run (views, no gather: the same numbers), else idx."""
+    if len(idx) and idx[-1] - idx[0] + 1 == len(idx):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
 def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
     """(stage, first index, index after the last) for the runs of one stage among window indices."""
     if len(idx) == 0:
         return []
-    if idx[-1] - idx[0] + 1 == len(idx):  # one run of indices (the usual window): cut where the stage changes
-        names = np.asarray(s.stage[idx[0]:idx[-1] + 1], dtype=object)
+    sel = _selector(idx)
+    if isinstance(sel, slice):  # one run of indices (the usual window): cut where the stage changes
+        names = np.asarray(s.stage[sel], dtype=object)
         cut = np.nonzero(names[1:] != names[:-1])[0] + 1
     else:
         names = np.asarray(s.stage, dtype=object)[idx]
@@ -113,13 +121,6 @@ def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
     first = [0, *cut.tolist()]
     last = [*cut.tolist(), len(idx)]
     return [(str(names[a]), int(idx[a]), int(idx[b - 1]) + 1) for a, b in zip(first, last, strict=True)]
-
-
-def _selector(idx: np.ndarray):
-    """The window's indices as a slice when they are one run (views, no gather: the same numbers), else idx."""
-    if len(idx) and idx[-1] - idx[0] + 1 == len(idx):
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return idx
 
 
 def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level: float | None) -> float | None:

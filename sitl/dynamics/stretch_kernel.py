@@ -104,48 +104,33 @@ def _swap(snap, o, v, back):
 
 
 @njit(cache=True, inline="always")
-def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back):
+def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back, full):
     """The state one control step's sensing and estimation can change (the history row it may write next) into
     the snapshot, or (back) the snapshot into the state; the covariance apart (_snapshot_p). Array by array,
-    element by element."""
-    o = _swap(snap, 0, ss, back)
-    o = _swap(snap, o, last, back)
-    o = _swap(snap, o, es, back)
-    o = _swap(snap, o, x, back)
-    o = _swap(snap, o, rd, back)
-    r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
-    for i in range(hist.shape[1]):
-        if back:
-            hist[r, i] = snap[o + i]
-        else:
-            snap[o + i] = hist[r, i]
-    for i in range(4):
-        if back:
-            nk[i] = snap_nk[i]
-        else:
-            snap_nk[i] = nk[i]
-
-
-@njit(cache=True, inline="always")
-def _snapshot_save(ss, last, es, x, rd, hist, nk, snap, snap_nk, full):
-    """_snapshot(back=False) of the reading and measurements only, unless `full`: the rest is read back only at a
-    step that is taken back, and a step is taken back only at the stretch's first control step or when the
-    estimator hands it back (EXIT_SENSING), which `_may_hand_back` tells before the sensing runs. The reading and
+    element by element. Not `full`: the reading and the measurements only. The rest is read back only at a step
+    that is taken back, and a step is taken back only at the stretch's first control step or when the estimator
+    hands it back (EXIT_SENSING), which `_may_hand_back` tells before the sensing runs; the reading and the
     measurements from before the step are read at any step the stretch stops after (FlightKernel._unpack_sensing)."""
     o = ss.shape[0]
     if full:
-        _swap(snap, 0, ss, False)
-    o = _swap(snap, o, last, False)
+        _swap(snap, 0, ss, back)
+    o = _swap(snap, o, last, back)
     if full:
-        _swap(snap, o, es, False)
-        _swap(snap, o + es.shape[0], x, False)
-    o = _swap(snap, o + es.shape[0] + x.shape[0], rd, False)
+        _swap(snap, o, es, back)
+        _swap(snap, o + es.shape[0], x, back)
+    o = _swap(snap, o + es.shape[0] + x.shape[0], rd, back)
     if full:
         r = (int(es[EC.S_HI]) + 1) % EC.HIST_N
         for i in range(hist.shape[1]):
-            snap[o + i] = hist[r, i]
+            if back:
+                hist[r, i] = snap[o + i]
+            else:
+                snap[o + i] = hist[r, i]
         for i in range(4):
-            snap_nk[i] = nk[i]
+            if back:
+                nk[i] = snap_nk[i]
+            else:
+                snap_nk[i] = nk[i]
 
 
 @njit(cache=True, inline="always")
@@ -233,7 +218,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
                     reason = EXIT_NOISE  # more normals than drawn ahead (or a ring slot): the reference's step
                     break
                 full = k == k0 or _may_hand_back(ss, gq, ep, es, tc)  # (a step that may be taken back)
-                _snapshot_save(ss, last, es, x, rd, hist, nk, snap, snap_nk, full)
+                _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False, full)
                 sensed = k
                 got = SC.sense_step(sp, ss, nk, gq, last, n_imu, n_gps, n_baro, n_mag, sgeo, s, a, tc)
                 p_saved = full and EC.may_change_p(es, last, got)
@@ -398,7 +383,7 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             break
     if sensed == k:  # stopped after this step's sensing, before its control
         if reason == EXIT_SENSING or k == k0:  # the reference takes it whole
-            _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, True)
+            _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, True, True)
             if p_saved:
                 _snapshot_p(P, snap_p, True)
             sensed = -1
