@@ -41,10 +41,13 @@ def dask_cluster(tmp_path):
                               cwd=work, **quiet)]
     try:
         deadline = time.monotonic() + 60
-        while not sched_file.is_file() and time.monotonic() < deadline and procs[0].poll() is None:
-            time.sleep(0.05)
-        assert sched_file.is_file(), "the dask scheduler did not start"
-        address = json.loads(sched_file.read_text())["address"]
+        address = None
+        while address is None and time.monotonic() < deadline and procs[0].poll() is None:
+            try:  # the scheduler writes its file in more than one step: wait until it parses
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.05)
+        assert address is not None, "the dask scheduler did not start"
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
                                        "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
                                        "--no-dashboard", "--local-directory", str(work)], cwd=work, **quiet))
