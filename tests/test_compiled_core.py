@@ -104,3 +104,20 @@ def test_position_dependent_wind_keeps_the_reference_loop():
     assert not position_free(load_wind_model("dryden-moderate", 0))
     sim = Simulation(SimConfig(wind="dryden-moderate", controller="pid", core="numba"))
     assert type(sim.quad) is CompiledQuadrotor and sim._period_step is None
+
+
+def test_compiled_angle_wrap_is_pythons_modulo():
+    """wrap_pi's shortcut (no library fmod when a + pi already lies in [0, 2 pi)) returns Python's
+    `(a + pi) % (2 pi) - pi` bit for bit, at the edges and signed zeros included (controller and MPC copies)."""
+    import math
+
+    from autopilot.control import compiled as C
+    from autopilot.control import mpc_compiled as mc
+
+    rng = np.random.default_rng(4)
+    edges = [math.pi, -math.pi, 0.0, -0.0, 2 * math.pi, -2 * math.pi, 1e-300, -1e-300, 7.0 * math.pi]
+    edges += [math.nextafter(e, d) for e in (math.pi, -math.pi) for d in (-10.0, 10.0)]
+    for a in [*edges, *rng.uniform(-20.0, 20.0, 20000), *rng.uniform(-3.2, 3.2, 20000)]:
+        want = (a + math.pi) % (2.0 * math.pi) - math.pi
+        for got in (C.wrap_pi(a), mc.wrap_pi(a)):
+            assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want)

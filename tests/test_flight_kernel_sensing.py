@@ -117,13 +117,28 @@ def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():
             got.append(b.draw())
             continue
         need = int(rng.choice([1, 3, BLOCK - 1, BLOCK, 2 * BLOCK + 7]))
-        rows = b.rows(need)
+        rows = b.rows(need, SC.fill_normals if rng.random() < 0.5 else None)  # (the kernel's fill, numpy's)
         k0 = b.k
         assert len(rows) - k0 >= need
         take = min(need if rng.random() < 0.3 else int(rng.integers(0, need + 1)), len(want) - len(got))
         got.extend(rows[k0:k0 + take].tolist())
         b.consumed(k0 + take)
     assert got == want
+
+
+def test_compiled_normals_are_numpys():
+    """fill_normals (numba's ziggurat over the generator's bit generator) gives numpy's standard_normal bit for
+    bit and leaves the generator where numpy would: over ~3 million draws (the ziggurat's rare wedge and tail
+    branches included) and shapes of each sensor's rows."""
+    for seed, shape in ((0, (1024, 12)), (1, (3 * 1024, 9)), (2, (1024, 2)), (3, (5, 3))):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        for _ in range(60 if shape[0] >= 1024 else 3):
+            want = a.standard_normal(shape)
+            got = np.empty(shape)
+            SC.fill_normals(b, got)
+            assert np.array_equal(got, want)
+        assert a.bit_generator.state == b.bit_generator.state
+        assert a.random() == b.random()
 
 
 # ---------------------------------------------------------------------------------------------- the estimator

@@ -84,7 +84,10 @@ def pack_element(el) -> np.ndarray | None:
 # ---------------------------------------------------------------------------------------------- elementary
 @njit(cache=True)
 def wrap_pi(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    b = a + math.pi
+    if 0.0 <= b < 2.0 * math.pi:  # (then b % 2 pi is b itself, exactly: no library call)
+        return b - math.pi
+    return b % (2.0 * math.pi) - math.pi
 
 
 @njit(cache=True)

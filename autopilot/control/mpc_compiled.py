@@ -173,7 +173,10 @@ def observer_update(mem, cfg, qw, qx, qy, qz, fx, fy, fz, u1_n: float, dt_s: flo
 # ---------------------------------------------------------------- mpc.py: state and theta
 @njit(cache=True)
 def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    b = a + math.pi
+    if 0.0 <= b < 2.0 * math.pi:  # (then b % 2 pi is b itself, exactly: no library call)
+        return b - math.pi
+    return b % (2.0 * math.pi) - math.pi
 
 
 @njit(cache=True)

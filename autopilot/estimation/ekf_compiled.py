@@ -29,6 +29,7 @@ from numba import njit
 
 from autopilot.compiled_cache import track
 from autopilot.estimation import ekf as E
+from autopilot.estimation import ekf_core as core
 from autopilot.estimation.measurements import GpsSample, ImuSample
 from autopilot.types import SensorReading
 
@@ -278,13 +279,16 @@ def _output(x, m, t, on_ground, rd):
 # ---------------------------------------------------------------------------------------------- ekf_core's maths
 @njit(cache=True)
 def _exp_half(hx, hy, hz):
-    """The unit quaternion exp((hx, hy, hz)) of a half rotation vector, as ekf_core writes it out in
-    propagate_nominal and inject (the small-angle branch below 1e-12 rad)."""
-    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ang > 1e-12:
-        s = math.sin(ang) / ang
-        return math.cos(ang), hx * s, hy * s, hz * s
-    return 1.0, hx, hy, hz
+    """ekf_core.exp_half: the unit quaternion exp((hx, hy, hz)) of a half rotation vector (the series below
+    SMALL_H2, the same expression)."""
+    h2 = hx * hx + hy * hy + hz * hz
+    if h2 < core.SMALL_H2:
+        c = 1.0 - h2 * (core.C2 - h2 * (core.C4 - h2 * core.C6))
+        s = 1.0 - h2 * (core.S2 - h2 * (core.S4 - h2 * core.S6))
+        return c, hx * s, hy * s, hz * s
+    ang = math.sqrt(h2)
+    s = math.sin(ang) / ang
+    return math.cos(ang), hx * s, hy * s, hz * s
 
 
 @njit(cache=True, inline="always")
@@ -446,4 +450,4 @@ def to_enu(ep, lat_deg, lon_deg, alt):
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
-track(globals(), E)
+track(globals(), E, core)

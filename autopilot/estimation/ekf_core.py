@@ -40,6 +40,28 @@ def quat_to_rot(x: np.ndarray) -> np.ndarray:
     ))
 
 
+# below this squared half-angle (|h| < 0.01 rad: an IMU step turns ~0.001-0.005) exp_half sums the series
+SMALL_H2 = 1e-4
+C2, C4, C6 = 1.0 / 2.0, 1.0 / 24.0, 1.0 / 720.0  # cos h = 1 - h^2/2! + h^4/4! - h^6/6! + O(h^8)
+S2, S4, S6 = 1.0 / 6.0, 1.0 / 120.0, 1.0 / 5040.0  # sin h / h = 1 - h^2/3! + h^4/5! - h^6/7! + O(h^8)
+
+
+def exp_half(hx: float, hy: float, hz: float) -> tuple[float, float, float, float]:
+    """The unit quaternion exp(h) = (cos |h|, h sin|h| / |h|) of a half rotation vector h. Below SMALL_H2 in
+    |h|^2 from the Taylor series of cos and sin(h)/h in h^2, three terms each (Horner): the first term left out
+    is below h^8 / 8! < 3e-21, far under a double's rounding at 1, so the result is as exact as the library's
+    sin and cos, without a square root, sine or cosine at every IMU step (the compiled twin,
+    ekf_compiled._exp_half, evaluates the same expression)."""
+    h2 = hx * hx + hy * hy + hz * hz
+    if h2 < SMALL_H2:
+        c = 1.0 - h2 * (C2 - h2 * (C4 - h2 * C6))
+        s = 1.0 - h2 * (S2 - h2 * (S4 - h2 * S6))
+        return c, hx * s, hy * s, hz * s
+    ang = math.sqrt(h2)
+    s = math.sin(ang) / ang
+    return math.cos(ang), hx * s, hy * s, hz * s
+
+
 def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
                       dt: float, g: float) -> tuple[float, float, float]:
     """One strapdown step in place; returns the bias-corrected specific force in the world frame."""
@@ -54,13 +76,7 @@ def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float,
     vy1 = vy0 + awy * dt
     vz1 = vz0 + (awz - g) * dt
     # q <- q (x) exp(w dt / 2)
-    hx, hy, hz = 0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt
-    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ang > 1e-12:
-        s = math.sin(ang) / ang
-        dw, dx_, dy_, dz_ = math.cos(ang), hx * s, hy * s, hz * s
-    else:
-        dw, dx_, dy_, dz_ = 1.0, hx, hy, hz
+    dw, dx_, dy_, dz_ = exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
     nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
     nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
     ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
@@ -113,13 +129,7 @@ def inject(x: np.ndarray, dx: np.ndarray) -> None:
     """x <- x [+] dx: additive for p, v and biases; q <- exp(dtheta) (x) q."""
     x[0:6] += dx[0:6]
     x[10:16] += dx[9:15]
-    hx, hy, hz = 0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8]
-    ang = math.sqrt(hx * hx + hy * hy + hz * hz)
-    if ang > 1e-12:
-        s = math.sin(ang) / ang
-        dw, ex, ey, ez = math.cos(ang), hx * s, hy * s, hz * s
-    else:
-        dw, ex, ey, ez = 1.0, hx, hy, hz
+    dw, ex, ey, ez = exp_half(0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8])
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     nw = dw * qw - ex * qx - ey * qy - ez * qz
     nx = dw * qx + ex * qw + ey * qz - ez * qy

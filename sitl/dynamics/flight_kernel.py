@@ -157,6 +157,8 @@ class FlightKernel:
                     KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
                     self.pid_i, self.mix_f, self.sl, self.sv, 0)
         fill_geodetic(self.smp[:0], self.geo)
+        if self.sensing:
+            SC.fill_normals(np.random.default_rng(0), np.empty((1, 1)))  # (a throwaway generator)
 
     def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
         return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
@@ -324,7 +326,7 @@ class FlightKernel:
         for j, (m, period) in enumerate(((suite.imu, 0.0), (suite.gps, sp[SC.P_GPS_PERIOD]),
                                          (suite.baro, sp[SC.P_BARO_PERIOD]), (suite.mag, sp[SC.P_MAG_PERIOD]))):
             n = need if period <= 0.0 else min(need, int(steps_s / period) + 2)
-            out.append(m.noise.rows(n))
+            out.append(m.noise.rows(n, SC.fill_normals))
             self.nk[j] = m.noise.k
         return out
 

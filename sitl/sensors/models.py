@@ -72,9 +72,12 @@ class _Normals:
         self.k += 1
         return row
 
-    def rows(self, need: int) -> np.ndarray:
+    def rows(self, need: int, fill=None) -> np.ndarray:
         """The block in use and those drawn ahead as one (m, n) array whose row k is the next draw, with at
-        least `need` rows from k on (more blocks drawn ahead as needed)."""
+        least `need` rows from k on (more blocks drawn ahead as needed). `fill(rng, out)`: what draws the blocks
+        ahead (default the generator's standard_normal(out=)); the compiled core passes its own
+        (sitl/sensors/compiled.py `fill_normals`: numba's port of numpy's ziggurat over the same bit generator,
+        the same numbers at about half the cost)."""
         if self.k >= BLOCK:
             self._next()
         buf = self.buf
@@ -83,7 +86,10 @@ class _Normals:
             more = -(-(need - (have - self.k)) // BLOCK) * BLOCK
             grown = np.empty((have + more, self.n))
             grown[:have] = buf
-            self.rng.standard_normal(out=grown[have:])
+            if fill is None:
+                self.rng.standard_normal(out=grown[have:])
+            else:
+                fill(self.rng, grown[have:])
             self.buf = buf = grown  # (the block in use keeps its numbers: self.block stays valid)
         return buf
 
