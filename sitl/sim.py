@@ -339,11 +339,19 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
     return time.perf_counter() - wall0
 
 
-def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0) -> None:
-    """Step the disarmed vehicle on its pad until the estimator has aligned and passed its GPS checks."""
+def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0, chunk: int = 10) -> None:
+    """Step the disarmed vehicle on its pad until the estimator has aligned and passed its GPS checks, in
+    chunks of `chunk` steps (it stops at the end of the chunk in which the estimator became ready). With the
+    compiled flight core the chunks are not stepped one by one (`FlightKernel.step_until`), the same steps."""
     t_end = sim.t_s + limit_s
+    fk = getattr(sim._period_step, "__self__", None)
+    if fk is not None and not sim.estimator.ready:
+        n = 0
+        while (sim.step_index + n * chunk) * sim.dt_s < t_end:  # (the loop below's chunks, to the step)
+            n += 1
+        fk.step_until(sim, lambda: sim.estimator.ready, chunk, sim.step_index + n * chunk)
     while not sim.estimator.ready and sim.t_s < t_end:
-        sim.step(10)
+        sim.step(chunk)
     if not sim.estimator.ready:
         raise RuntimeError(f"cannot arm: {sim.estimator.status()['reason']}")
 

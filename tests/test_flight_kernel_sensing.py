@@ -31,7 +31,7 @@ from autopilot.params import ParamStore
 from sitl.dynamics.flight_kernel import FlightKernel
 from sitl.dynamics.quadrotor import QuadParams, euler_to_quat
 from sitl.dynamics.quadrotor_compiled import make_quadrotor
-from sitl.dynamics.stretch_kernel import EXIT_NOISE
+from sitl.dynamics.stretch_kernel import EXIT_NOISE, EXIT_SENSING
 from sitl.faults import parse_inject
 from sitl.sensors import SensorSuite
 from sitl.sensors import compiled as SC
@@ -333,7 +333,8 @@ def test_whole_table4_flight_on_realistic_sensing_equals_the_reference(controlle
     assert sa.autopilot.landed and sb.autopilot.landed
     fk = sb._period_step.__self__
     assert isinstance(fk, FlightKernel) and fk.sensing
-    # the control steps with an MPC solve are the reference's (one in div), and so is the alignment on the pad
+    # the control steps with an MPC solve are the reference's (one in div), and so are the pad's first and last
+    # tenth of a second (before the first fix; aligned, until the GPS checks pass)
     solve_share = 1.0 / sb.autopilot.controller.div if controller == "pid-mpc" else 0.0
     assert fk.steps > (0.95 - solve_share) * sb.step_index
     # the sensors' normals drawn ahead of each stretch: no step handed back for a new block
@@ -510,7 +511,7 @@ def test_disarmed_on_the_pad_and_after_the_auto_disarm_equals_the_reference():
         after = ((fk.steps if fk is not None else 0) - before, 10000)
         runs.append((sim, col, pad, after))
     (sa, ca, _, _), (sb, cb, pad, after) = runs
-    assert pad[0] > 0.8 * pad[1] and after[0] > 0.7 * after[1]  # (Python: the alignment; idle armed until disarm)
+    assert pad[0] > 0.8 * pad[1] and after[0] > 0.7 * after[1]  # (Python: the alignment's ends; idle until disarm)
     assert sa.events == sb.events and len(ca.samples) == len(cb.samples) > 7000
     names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
     for x, y in zip(ca.samples, cb.samples, strict=True):
@@ -518,3 +519,33 @@ def test_disarmed_on_the_pad_and_after_the_auto_disarm_equals_the_reference():
         assert {k: v for k, v in x.internals.items() if k != "solve_ms"} == \
             {k: v for k, v in y.internals.items() if k != "solve_ms"}
     assert sum(not s.armed for s in cb.samples) > 2000
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_alignment_on_the_pad_in_the_kernel_equals_the_reference(seed):
+    """wait_estimator_ready on both cores: the numba core's kernel sums the alignment's samples (align_step) and
+    hands back each fix and the step that completes it; the python core steps 10 at a time. The same step
+    reached, the same estimator (attitude from the sums, baro origin, declination, covariance), the same
+    samples and events, and most of the pad's steps compiled."""
+    runs = []
+    for core_name in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(PLAN), core=core_name, wind="table3", controller="pid",
+                                   seed=seed, sensors="realistic"))
+        col = SampleCollector()
+        sim.sinks.append(col)
+        wait_estimator_ready(sim)
+        runs.append((sim, col))
+    (sa, ca), (sb, cb) = runs
+    assert sa.estimator.ready and sb.estimator.ready and sa.step_index == sb.step_index
+    ea, eb = sa.estimator, sb.estimator
+    assert np.array_equal(ea.x, eb.x) and np.array_equal(ea.P, eb.P)
+    assert (ea.baro_origin_m, ea.declination_rad, ea._align_n, ea._baro_n) == \
+        (eb.baro_origin_m, eb.declination_rad, eb._align_n, eb._baro_n)
+    assert sa.events == sb.events and ca.events == cb.events
+    assert any("alignment complete" in e[2] for e in cb.events)
+    names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
+    assert len(ca.samples) == len(cb.samples) > 100
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+    fk = sb._period_step.__self__
+    assert fk.steps > 0.6 * sb.step_index and fk.exits[EXIT_SENSING] > 0

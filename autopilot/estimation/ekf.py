@@ -70,7 +70,8 @@ class EkfEstimator:
         self._mag_n = 0
         self.declination_rad: float | None = None
         self.baro_origin_m: float | None = None
-        self._baro_align: list[float] = []
+        self._baro_sum = 0.0  # pressure altitudes summed over the alignment (their mean is the baro origin)
+        self._baro_n = 0
         self.gps_in_use = False
         self._gps_stopped = False
         self._gps_good_since: float | None = None
@@ -163,13 +164,14 @@ class EkfEstimator:
             self._mag_sum += raw.mag.field_gauss
             self._mag_n += 1
         if raw.baro is not None:
-            self._baro_align.append(pressure_altitude_m(raw.baro.pressure_pa))
+            self._baro_sum += pressure_altitude_m(raw.baro.pressure_pa)
+            self._baro_n += 1
         if raw.gps is not None:
             self._gps_checks(raw.gps)
             if self.declination_rad is None and raw.gps.fix_type >= 3:
                 self.declination_rad = declination_rad(raw.gps.lat_deg, raw.gps.lon_deg, raw.gps.alt_m)
         if imu.t_s - self._align_t0 < ALIGN_S or self._mag_n == 0 or self.declination_rad is None \
-                or not self._baro_align:
+                or self._baro_n == 0:
             return
         a = self._acc_sum / self._align_n
         roll = math.atan2(a[1], a[2])
@@ -190,7 +192,7 @@ class EkfEstimator:
         x[8] = cr2 * sp2 * cy + sr2 * cp2 * sy
         x[9] = cr2 * cp2 * sy - sr2 * sp2 * cy
         x[10:13] = self._gyr_sum / self._align_n  # at rest: the mean rate is the bias
-        self.baro_origin_m = float(np.mean(self._baro_align))
+        self.baro_origin_m = self._baro_sum / self._baro_n
         x[0:6] = 0.0
         P = self.P
         P[:, :] = 0.0

@@ -53,10 +53,15 @@ EP_N = 36
 # es: t 0, covariance prediction start 1, specific-force sum 2-4, its count 5, history index 6, its time 7,
 # last fusion times pos 8, vel 9, height 10, last IMU 11, last mag 12, ratios vel 13, pos_h 14, pos_v 15,
 # mag 16, innovations pos_h 17-18, vel 19-21, baro 22, heading 23, rejected pos 24, vel 25, baro 26,
-# heading 27, last GPS delivery 28
+# heading 27, last GPS delivery 28; the alignment on the pad (EkfEstimator._align_step): aligning 29 (1.0 until
+# aligned), its start 30, IMU samples 31, their accel sum 32-34 and gyro sum 35-37, mag samples 38, their sum
+# 39-41, baro samples 42, their pressure altitudes' sum 43, the declination known 44
 S_T, S_TPRED, S_FSUM, S_FN, S_HI, S_HT, S_TPOS, S_TVEL, S_THGT, S_TIMU, S_TMAG, S_RATIO, S_INNOV, S_REJ, \
     S_TGPS = 0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13, 17, 24, 28
-ES_N = 29
+S_ALIGNING, S_AT0, S_AN, S_ACC, S_GYR, S_MN, S_MAG_SUM, S_BN, S_BSUM, S_DECL_KNOWN = 29, 30, 31, 32, 35, 38, 39, 42, \
+    43, 44
+ES_N = 45
+NOT_ALIGNED = "ekf2 not aligned (tilt/heading alignment in progress)"  # EkfEstimator.not_ready_reason's
 HIST_N = E.HIST_N
 
 
@@ -72,13 +77,18 @@ def pack_params(est) -> np.ndarray:
                      min(E.HIST_N - 1, int(round(p("EKF2_GPS_DELAY") * 1e-3 / E.HIST_DT_S))),
                      p("EKF2_GPS_P_NOISE"), p("EKF2_GPS_V_NOISE"), p("EKF2_GPS_P_GATE"), p("EKF2_GPS_V_GATE"),
                      p("EKF2_BARO_NOISE") ** 2, p("EKF2_BARO_GATE"), p("EKF2_HEAD_NOISE") ** 2, p("EKF2_HDG_GATE"),
-                     est.declination_rad or 0.0, est.baro_origin_m, 2.0, a ** 2, a, b, (b / a) ** 2)
+                     est.declination_rad or 0.0, _num(est.baro_origin_m), 2.0, a ** 2, a, b, (b / a) ** 2)
     ep[P_ECEF0:P_ECEF0 + 3] = pymap3d.geodetic2ecef(f.lat0, f.lon0, f.alt0)
     ep[P_CLON0:P_SLAT0 + 1] = (np.cos(lon0), np.sin(lon0), np.cos(lat0), np.sin(lat0))
     ep[P_H_SCALE:P_H_EXP + 1] = (288.15 / 0.0065, 101325.0, 1.0 / 5.25588)  # ekf.pressure_altitude_m
     ep[P_REQ_NSATS:P_REQ_H + 1] = (est.params["EKF2_REQ_NSATS"], p("EKF2_REQ_EPH"), p("EKF2_REQ_GPS_H"))
-    ep[P_GOOD_SINCE] = est._gps_good_since
+    ep[P_GOOD_SINCE] = _num(est._gps_good_since)
     return ep
+
+
+def _num(v: float | None) -> float:
+    """A figure the estimator has not yet (None before the alignment, the GPS checks) as nan in ep."""
+    return math.nan if v is None else v
 
 
 def workspace() -> np.ndarray:
@@ -88,24 +98,49 @@ def workspace() -> np.ndarray:
 
 def coverable(est) -> bool:
     """Whether `ekf_step` can stand for EkfEstimator.update now: aligned, GPS in use and passing its checks,
-    all four validity flags true (and announced), no event pending."""
+    all four validity flags true (and announced), no event pending; or aligning on the pad (`aligning`)."""
     return (est.aligned and est.gps_in_use and not est._gps_stopped and est.last_gps is not None
             and est.last_imu is not None and est._gps_good_since is not None and est.baro_origin_m is not None
-            and est._valid_prev == (True, True, True, True) and not est.events)
+            and est._valid_prev == (True, True, True, True) and not est.events) or aligning(est)
+
+
+def aligning(est) -> bool:
+    """Whether the estimator is in its alignment on the pad, begun (the first IMU sample in), no fix used yet,
+    nothing to announce: `align_step` stands for EkfEstimator.update then."""
+    return (not est.aligned and est._align_t0 is not None and est.last_imu is not None and est.last_gps is None
+            and not est.gps_in_use and not est._gps_stopped and est._valid_prev == (False, False, False, False)
+            and not est.events)
 
 
 def pack_state(est, es: np.ndarray) -> None:
     r, i, j = est.ratio, est.innov, est.rejected
-    es[:] = (est.t_s, est._t_pred, *est._f_sum, est._f_n, est._hist_i, est._hist_t, est.t_last_pos_fuse,
-             est.t_last_vel_fuse, est.t_last_hgt_fuse, est.t_last_imu, est.t_last_mag, r["vel"], r["pos_h"],
-             r["pos_v"], r["mag"], *i["pos_h"], *i["vel"], i["baro"], i["hdg"], j["pos"], j["vel"], j["baro"],
-             j["hdg"], est.last_gps.t_s)
+    es[:S_ALIGNING] = (est.t_s, est._t_pred, *est._f_sum, est._f_n, est._hist_i, est._hist_t, est.t_last_pos_fuse,
+                       est.t_last_vel_fuse, est.t_last_hgt_fuse, est.t_last_imu, est.t_last_mag, r["vel"],
+                       r["pos_h"], r["pos_v"], r["mag"], *i["pos_h"], *i["vel"], i["baro"], i["hdg"], j["pos"],
+                       j["vel"], j["baro"], j["hdg"], -1e9 if est.last_gps is None else est.last_gps.t_s)
+    es[S_ALIGNING:] = 0.0
+    if not est.aligned:
+        es[S_ALIGNING], es[S_AT0], es[S_AN] = 1.0, est._align_t0, est._align_n
+        es[S_ACC:S_ACC + 3], es[S_GYR:S_GYR + 3] = est._acc_sum, est._gyr_sum
+        es[S_MN], es[S_MAG_SUM:S_MAG_SUM + 3] = est._mag_n, est._mag_sum
+        es[S_BN], es[S_BSUM] = est._baro_n, est._baro_sum
+        es[S_DECL_KNOWN] = 0.0 if est.declination_rad is None else 1.0
 
 
 def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) -> None:
     """es back into the estimator, with the types the reference leaves (numpy scalars where its arithmetic
-    made them)."""
+    made them). Aligning: only what EkfEstimator.update changes then (its clocks, the last IMU sample, the
+    alignment's sums and counts)."""
     s = es.tolist()
+    if s[S_ALIGNING] != 0.0:
+        est.t_s, est.t_last_imu, est.t_last_mag = s[S_T], s[S_TIMU], s[S_TMAG]
+        est._align_n, est._mag_n, est._baro_n = int(s[S_AN]), int(s[S_MN]), int(s[S_BN])
+        est._acc_sum[:] = es[S_ACC:S_ACC + 3]
+        est._gyr_sum[:] = es[S_GYR:S_GYR + 3]
+        est._mag_sum[:] = es[S_MAG_SUM:S_MAG_SUM + 3]
+        est._baro_sum = s[S_BSUM]
+        est.last_imu = last_imu
+        return
     f64 = np.float64
     est.t_s, est._t_pred = s[S_T], s[S_TPRED]
     est._f_sum = s[2:5]
@@ -121,10 +156,15 @@ def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) 
     est.last_gps = last_gps
 
 
-def reading_of(rd: np.ndarray, m: np.ndarray) -> SensorReading:
+def reading_of(rd: np.ndarray, m: np.ndarray, aligning: bool = False) -> SensorReading:
     """EkfEstimator._output's reading from the kernel's rd and the measurements m it was made from (the last
-    GPS fix's quality; every flag valid: the kernel stops before a change)."""
+    GPS fix's quality; every flag valid: the kernel stops before a change). Aligning: no flag valid, no fix
+    used yet (the reference's last_gps is None), not ready for the alignment's reason."""
     r = rd.tolist()
+    if aligning:
+        return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
+                             (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
+                             0, 0, 99.0, 99.0, False, False, False, False, False, NOT_ALIGNED)
     g = m[M_GPS:M_GPS + 12].tolist()
     return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
                          (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
@@ -136,6 +176,8 @@ def reading_of(rd: np.ndarray, m: np.ndarray) -> SensorReading:
 def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
     """EkfEstimator.update at t on the samples in m (the IMU's always, GPS / baro / mag where `got` says),
     then its reading into rd; 0, or 1 if the reference must take this step (see the module docstring)."""
+    if es[S_ALIGNING] != 0.0:
+        return align_step(ep, es, x, m, got, t, on_ground, rd)
     if got & GOT_GPS:  # EkfEstimator._gps_checks must pass (else: a reason, maybe a reset)
         if m[M_GPS + 10] < 3 or m[M_GPS + 11] < ep[P_REQ_NSATS] or m[M_GPS + 7] > ep[P_REQ_EPH] \
                 or m[M_GPS] - ep[P_GOOD_SINCE] < ep[P_REQ_H]:
@@ -162,6 +204,35 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
     if not (t - es[S_TIMU] < E.SENSOR_TIMEOUT_S and t - es[S_TPOS] < tout and t - es[S_TVEL] < tout
             and t - es[S_THGT] < tout and t - es[S_TGPS] < E.GPS_TIMEOUT_S):
         return 1  # a validity flag would change (an event) or the fix would no longer be fresh
+    _output(x, m, t, on_ground, rd)
+    return 0
+
+
+@njit(cache=True)
+def align_step(ep, es, x, m, got, t, on_ground, rd):
+    """EkfEstimator.update while aligning (_align_step): the IMU (and mag, baro) samples summed, the reading of
+    the state as new_state() left it; 1 (the reference's step) when a GPS fix arrives (its checks, the
+    declination of the first 3-D fix) or when the alignment would complete at this step (its attitude, the
+    covariance, the event)."""
+    if got & GOT_GPS:
+        return 1
+    es[S_T] = t
+    es[S_TIMU] = m[M_IMU]
+    for i in range(3):
+        es[S_ACC + i] += m[5 + i]
+        es[S_GYR + i] += m[2 + i]
+    es[S_AN] += 1.0
+    if got & GOT_MAG:
+        for i in range(3):
+            es[S_MAG_SUM + i] += m[M_MAG + 1 + i]
+        es[S_MN] += 1.0
+    if got & GOT_BARO:
+        es[S_BSUM] += ep[P_H_SCALE] * (1.0 - math.pow(m[M_BARO + 1] / ep[P_P_REF], ep[P_H_EXP]))
+        es[S_BN] += 1.0
+    if not (m[M_IMU] - es[S_AT0] < E.ALIGN_S or es[S_MN] == 0.0 or es[S_DECL_KNOWN] == 0.0 or es[S_BN] == 0.0):
+        return 1
+    if got & GOT_MAG:
+        es[S_TMAG] = m[M_MAG]
     _output(x, m, t, on_ground, rd)
     return 0
 

@@ -342,7 +342,7 @@ class FlightKernel:
             EC.pack_state(est, self.es)
             ep = self.ep
             ep[EC.P_DECL] = est.declination_rad or 0.0
-            ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = est.baro_origin_m, est._gps_good_since
+            ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = EC._num(est.baro_origin_m), EC._num(est._gps_good_since)
         self._args = self._sensing_arrays(*self._noise(bound), est.x, est.P, est._hist)
         return self._args
 
@@ -354,13 +354,14 @@ class FlightKernel:
         suite, est = sim.sensors, sim.estimator
         imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
         EC.unpack_state(est, self.es, imu, suite.last["gps"])
-        est._reading = EC.reading_of(self.rd, self.last)
+        aligning = self.es[EC.S_ALIGNING] != 0.0  # (no stretch ends the alignment: it hands that step back)
+        est._reading = EC.reading_of(self.rd, self.last, aligning)
         self._synced = (imu, est.t_s)
         if not sensed:
             return est._reading
         sim.presensed = (k, est._reading)
         o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
-        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N])
+        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N], aligning)
 
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed, smp) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
@@ -451,6 +452,22 @@ class FlightKernel:
             if k % sim.ctrl_div == 0 and self.run(end) > 0:
                 continue
             step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, end - k))
+        sim.t_s = sim.step_index * sim.dt_s
+
+    def step_until(self, sim, done, chunk: int, end: int) -> None:
+        """`Simulation.step(chunk)` until done() after a chunk, or up to step `end` (a chunk end): what
+        wait_estimator_ready steps on the pad. done() is the estimator's readiness, which only a step of the
+        reference loop changes (the kernel covers the alignment, not its end, and the steps after it until the
+        GPS checks pass are the reference's): so compiled stretches run across chunk ends, done() is checked
+        after each step of the reference, and once true the chunk it became true in is finished."""
+        base = sim.step_index
+        while sim.step_index < end and not done():
+            k = sim.step_index
+            if k % sim.ctrl_div == 0 and self.run(end) > 0:
+                continue
+            step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, end - k))
+            if done():
+                self.step(sim, (base - sim.step_index) % chunk)
         sim.t_s = sim.step_index * sim.dt_s
 
     def step_chunks(self, sim, chunk: int, limit_s: float) -> None:
