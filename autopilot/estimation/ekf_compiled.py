@@ -53,15 +53,17 @@ EP_N = 36
 # es: t 0, covariance prediction start 1, specific-force sum 2-4, its count 5, history index 6, its time 7,
 # last fusion times pos 8, vel 9, height 10, last IMU 11, last mag 12, ratios vel 13, pos_h 14, pos_v 15,
 # mag 16, innovations pos_h 17-18, vel 19-21, baro 22, heading 23, rejected pos 24, vel 25, baro 26,
-# heading 27, last GPS delivery 28; the alignment on the pad (EkfEstimator._align_step): aligning 29 (1.0 until
-# aligned), its start 30, IMU samples 31, their accel sum 32-34 and gyro sum 35-37, mag samples 38, their sum
-# 39-41, baro samples 42, their pressure altitudes' sum 43, the declination known 44
+# heading 27, last GPS delivery 28 (-1e9: none used yet); the phase 29 (PH_*); the alignment on the pad
+# (EkfEstimator._align_step): its start 30, IMU samples 31, their accel sum 32-34 and gyro sum 35-37, mag
+# samples 38, their sum 39-41, baro samples 42, their pressure altitudes' sum 43, the declination known 44
 S_T, S_TPRED, S_FSUM, S_FN, S_HI, S_HT, S_TPOS, S_TVEL, S_THGT, S_TIMU, S_TMAG, S_RATIO, S_INNOV, S_REJ, \
     S_TGPS = 0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13, 17, 24, 28
-S_ALIGNING, S_AT0, S_AN, S_ACC, S_GYR, S_MN, S_MAG_SUM, S_BN, S_BSUM, S_DECL_KNOWN = 29, 30, 31, 32, 35, 38, 39, 42, \
+S_PHASE, S_AT0, S_AN, S_ACC, S_GYR, S_MN, S_MAG_SUM, S_BN, S_BSUM, S_DECL_KNOWN = 29, 30, 31, 32, 35, 38, 39, 42, \
     43, 44
 ES_N = 45
-NOT_ALIGNED = "ekf2 not aligned (tilt/heading alignment in progress)"  # EkfEstimator.not_ready_reason's
+# the estimator's phase in es[S_PHASE]: flying (aligned, GPS in use, every flag valid), aligning on the pad,
+# aligned with the GPS checks still to pass (height and attitude valid, no fix used yet)
+PH_FLYING, PH_ALIGNING, PH_NO_GPS = 0.0, 1.0, 2.0
 HIST_N = E.HIST_N
 
 
@@ -96,31 +98,40 @@ def workspace() -> np.ndarray:
     return np.zeros((2, 15, 15))
 
 
+def phase(est) -> float | None:
+    """The phase in which `ekf_step` can stand for EkfEstimator.update now (PH_*), None in none. Flying: aligned,
+    GPS in use and passing its checks, all four validity flags true (and announced). Aligning: on the pad, begun
+    (the first IMU sample in), no fix used. Aligned, GPS not yet in use (its checks running): height and
+    attitude valid and announced, the last fix used (if any) fresh. In each, no event pending."""
+    if est.events or est.last_imu is None or est._gps_stopped:
+        return None
+    if est.aligned and est.gps_in_use:
+        ok = (est.last_gps is not None and est._gps_good_since is not None and est.baro_origin_m is not None
+              and est._valid_prev == (True, True, True, True))
+        return PH_FLYING if ok else None
+    if not est.aligned:
+        ok = est._align_t0 is not None and est.last_gps is None and est._valid_prev == (False, False, False, False)
+        return PH_ALIGNING if ok else None
+    ok = est.baro_origin_m is not None and est._valid_prev == (False, False, True, True) \
+        and (est.last_gps is None or est.t_s - est.last_gps.t_s < E.GPS_TIMEOUT_S)
+    return PH_NO_GPS if ok else None
+
+
 def coverable(est) -> bool:
-    """Whether `ekf_step` can stand for EkfEstimator.update now: aligned, GPS in use and passing its checks,
-    all four validity flags true (and announced), no event pending; or aligning on the pad (`aligning`)."""
-    return (est.aligned and est.gps_in_use and not est._gps_stopped and est.last_gps is not None
-            and est.last_imu is not None and est._gps_good_since is not None and est.baro_origin_m is not None
-            and est._valid_prev == (True, True, True, True) and not est.events) or aligning(est)
-
-
-def aligning(est) -> bool:
-    """Whether the estimator is in its alignment on the pad, begun (the first IMU sample in), no fix used yet,
-    nothing to announce: `align_step` stands for EkfEstimator.update then."""
-    return (not est.aligned and est._align_t0 is not None and est.last_imu is not None and est.last_gps is None
-            and not est.gps_in_use and not est._gps_stopped and est._valid_prev == (False, False, False, False)
-            and not est.events)
+    """Whether `ekf_step` can stand for EkfEstimator.update now (in one of its phases)."""
+    return phase(est) is not None
 
 
 def pack_state(est, es: np.ndarray) -> None:
     r, i, j = est.ratio, est.innov, est.rejected
-    es[:S_ALIGNING] = (est.t_s, est._t_pred, *est._f_sum, est._f_n, est._hist_i, est._hist_t, est.t_last_pos_fuse,
-                       est.t_last_vel_fuse, est.t_last_hgt_fuse, est.t_last_imu, est.t_last_mag, r["vel"],
-                       r["pos_h"], r["pos_v"], r["mag"], *i["pos_h"], *i["vel"], i["baro"], i["hdg"], j["pos"],
-                       j["vel"], j["baro"], j["hdg"], -1e9 if est.last_gps is None else est.last_gps.t_s)
-    es[S_ALIGNING:] = 0.0
+    es[:S_PHASE] = (est.t_s, est._t_pred, *est._f_sum, est._f_n, est._hist_i, est._hist_t, est.t_last_pos_fuse,
+                    est.t_last_vel_fuse, est.t_last_hgt_fuse, est.t_last_imu, est.t_last_mag, r["vel"],
+                    r["pos_h"], r["pos_v"], r["mag"], *i["pos_h"], *i["vel"], i["baro"], i["hdg"], j["pos"],
+                    j["vel"], j["baro"], j["hdg"], -1e9 if est.last_gps is None else est.last_gps.t_s)
+    es[S_PHASE:] = 0.0
+    es[S_PHASE] = phase(est) or 0.0
     if not est.aligned:
-        es[S_ALIGNING], es[S_AT0], es[S_AN] = 1.0, est._align_t0, est._align_n
+        es[S_AT0], es[S_AN] = est._align_t0, est._align_n
         es[S_ACC:S_ACC + 3], es[S_GYR:S_GYR + 3] = est._acc_sum, est._gyr_sum
         es[S_MN], es[S_MAG_SUM:S_MAG_SUM + 3] = est._mag_n, est._mag_sum
         es[S_BN], es[S_BSUM] = est._baro_n, est._baro_sum
@@ -132,7 +143,7 @@ def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) 
     made them). Aligning: only what EkfEstimator.update changes then (its clocks, the last IMU sample, the
     alignment's sums and counts)."""
     s = es.tolist()
-    if s[S_ALIGNING] != 0.0:
+    if s[S_PHASE] == PH_ALIGNING:
         est.t_s, est.t_last_imu, est.t_last_mag = s[S_T], s[S_TIMU], s[S_TMAG]
         est._align_n, est._mag_n, est._baro_n = int(s[S_AN]), int(s[S_MN]), int(s[S_BN])
         est._acc_sum[:] = es[S_ACC:S_ACC + 3]
@@ -153,18 +164,22 @@ def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) 
     j = est.rejected
     j["pos"], j["vel"], j["baro"], j["hdg"] = int(s[24]), int(s[25]), int(s[26]), int(s[27])
     est.last_imu = last_imu
-    est.last_gps = last_gps
+    if s[S_PHASE] == PH_FLYING:  # (else every fix went to the reference: est.last_gps is its own)
+        est.last_gps = last_gps
 
 
-def reading_of(rd: np.ndarray, m: np.ndarray, aligning: bool = False) -> SensorReading:
+def reading_of(rd: np.ndarray, m: np.ndarray, est=None) -> SensorReading:
     """EkfEstimator._output's reading from the kernel's rd and the measurements m it was made from (the last
-    GPS fix's quality; every flag valid: the kernel stops before a change). Aligning: no flag valid, no fix
-    used yet (the reference's last_gps is None), not ready for the alignment's reason."""
+    GPS fix's quality; every flag valid: the kernel stops before a change). est: the estimator after a stretch
+    in a phase before flying, whose flags, readiness, reason and fix (est.last_gps, fresh) a stretch cannot
+    change (the kernel hands back the step that would)."""
     r = rd.tolist()
-    if aligning:
+    if est is not None:
+        g = est.last_gps
+        fix = (0, 0, 99.0, 99.0) if g is None else (g.fix_type, g.satellites, g.eph_m, g.epv_m)
         return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
                              (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
-                             0, 0, 99.0, 99.0, False, False, False, False, False, NOT_ALIGNED)
+                             *fix, *est.validity(), False, est.not_ready_reason())
     g = m[M_GPS:M_GPS + 12].tolist()
     return SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
                          (r[10], r[11], r[12]), (r[13], r[14], r[15]), (r[16], r[17], r[18]), r[19] != 0.0,
@@ -176,13 +191,16 @@ def reading_of(rd: np.ndarray, m: np.ndarray, aligning: bool = False) -> SensorR
 def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
     """EkfEstimator.update at t on the samples in m (the IMU's always, GPS / baro / mag where `got` says),
     then its reading into rd; 0, or 1 if the reference must take this step (see the module docstring)."""
-    if es[S_ALIGNING] != 0.0:
+    ph = es[S_PHASE]
+    if ph == PH_ALIGNING:
         return align_step(ep, es, x, m, got, t, on_ground, rd)
     if got & GOT_GPS:  # EkfEstimator._gps_checks must pass (else: a reason, maybe a reset)
+        if ph == PH_NO_GPS:  # (the checks' reason, or GPS fusion starting: the reference's step)
+            return 1
         if m[M_GPS + 10] < 3 or m[M_GPS + 11] < ep[P_REQ_NSATS] or m[M_GPS + 7] > ep[P_REQ_EPH] \
                 or m[M_GPS] - ep[P_GOOD_SINCE] < ep[P_REQ_H]:
             return 1
-    elif t - es[S_TGPS] > E.GPS_TIMEOUT_S:  # "GPS data stopped"
+    elif ph == PH_FLYING and t - es[S_TGPS] > E.GPS_TIMEOUT_S:  # "GPS data stopped"
         return 1
     es[S_T] = t
     es[S_TIMU] = m[M_IMU]
@@ -201,6 +219,12 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
         if ratio > 1.0:
             es[S_REJ + 3] += 1.0
     tout = ep[P_TOUT]
+    if ph == PH_NO_GPS:  # height and attitude stay valid, the last fix used (if any) fresh
+        if not (t - es[S_TIMU] < E.SENSOR_TIMEOUT_S and t - es[S_THGT] < tout
+                and (es[S_TGPS] < -1e8 or t - es[S_TGPS] < E.GPS_TIMEOUT_S)):
+            return 1
+        _output(x, m, t, on_ground, rd)
+        return 0
     if not (t - es[S_TIMU] < E.SENSOR_TIMEOUT_S and t - es[S_TPOS] < tout and t - es[S_TVEL] < tout
             and t - es[S_THGT] < tout and t - es[S_TGPS] < E.GPS_TIMEOUT_S):
         return 1  # a validity flag would change (an event) or the fix would no longer be fresh

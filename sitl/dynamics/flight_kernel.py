@@ -77,6 +77,7 @@ from sitl.dynamics.stretch_kernel import (
     CK_N,
     EXIT_MPC,
     EXIT_NOISE,
+    EXIT_SENSING,
     EXIT_TOUCHDOWN,
     EXIT_WINDOW,
     KIND_MPC,
@@ -305,7 +306,7 @@ class FlightKernel:
         self.exits[reason] += 1
         if kind == KIND_MPC and sl[6] > 0:
             self.ctrl.stretch_solved(self.sv[:int(sl[6])])
-        if reason == EXIT_MPC or sensed:
+        if reason in (EXIT_MPC, EXIT_SENSING) or sensed:  # (a step handed back would be handed back again)
             self._stop_k = k
         if k == k0:
             self.stalls += 1
@@ -354,14 +355,14 @@ class FlightKernel:
         suite, est = sim.sensors, sim.estimator
         imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
         EC.unpack_state(est, self.es, imu, suite.last["gps"])
-        aligning = self.es[EC.S_ALIGNING] != 0.0  # (no stretch ends the alignment: it hands that step back)
-        est._reading = EC.reading_of(self.rd, self.last, aligning)
+        before = est if self.es[EC.S_PHASE] != EC.PH_FLYING else None  # (a stretch stays in its phase)
+        est._reading = EC.reading_of(self.rd, self.last, before)
         self._synced = (imu, est.t_s)
         if not sensed:
             return est._reading
         sim.presensed = (k, est._reading)
         o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
-        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N], aligning)
+        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N], before)
 
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed, smp) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck

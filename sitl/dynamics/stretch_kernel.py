@@ -137,9 +137,9 @@ def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back, full):
 def _may_hand_back(ss, gq, ep, es, t):
     """Whether ekf_step at IMU time t may return 1 (the reference's step), from the state before the sensing:
     a GPS fix may arrive (its checks may fail), or with none the validity timeouts may already be out (without a
-    fix only the baro's time moves, and only forward: if they hold before the step they hold after it). While
-    aligning on the pad: at any step (ekf_compiled.align_step hands back the step that would complete it)."""
-    if es[EC.S_ALIGNING] != 0.0 or t >= ss[SC.S_GPS_NEXT] - 1e-9:
+    fix only the baro's time moves, and only forward: if they hold before the step they hold after it). Before
+    the estimator flies (aligning, or its GPS checks running): at any step."""
+    if es[EC.S_PHASE] != EC.PH_FLYING or t >= ss[SC.S_GPS_NEXT] - 1e-9:
         return True
     if ss[SC.S_COUNT] > 0 and gq[int(ss[SC.S_HEAD]), 0] <= t + 1e-9:
         return True
