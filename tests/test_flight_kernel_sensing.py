@@ -523,8 +523,9 @@ def test_disarmed_on_the_pad_and_after_the_auto_disarm_equals_the_reference():
 
 @pytest.mark.parametrize("seed", [3, 11])
 def test_alignment_on_the_pad_in_the_kernel_equals_the_reference(seed):
-    """wait_estimator_ready on both cores: the numba core's kernel sums the alignment's samples (align_step) and
-    hands back each fix and the step that completes it; the python core steps 10 at a time. The same step
+    """wait_estimator_ready on both cores: the numba core's kernel sums the alignment's samples (align_step),
+    then predicts and fuses baro and mag while the GPS checks run, and hands back each fix and the step that
+    completes the alignment (none offered to it twice); the python core steps 10 at a time. The same step
     reached, the same estimator (attitude from the sums, baro origin, declination, covariance), the same
     samples and events, and most of the pad's steps compiled."""
     runs = []
@@ -548,4 +549,4 @@ def test_alignment_on_the_pad_in_the_kernel_equals_the_reference(seed):
     for x, y in zip(ca.samples, cb.samples, strict=True):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
     fk = sb._period_step.__self__
-    assert fk.steps > 0.6 * sb.step_index and fk.exits[EXIT_SENSING] > 0
+    assert fk.steps > 0.8 * sb.step_index and fk.exits[EXIT_SENSING] > 0 and fk.stalls == 0

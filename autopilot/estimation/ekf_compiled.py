@@ -1,5 +1,6 @@
 """The EKF's per-control-step update compiled (numba), for the compiled flight core: `ekf_step` is
-`EkfEstimator.update` (autopilot/estimation/ekf.py) of an aligned estimator using GPS, with the maths of
+`EkfEstimator.update` (autopilot/estimation/ekf.py) of an aligned estimator using GPS (and, on the pad, of
+one aligning, `align_step`, or aligned with its GPS checks running: `phase`), with the maths of
 autopilot/estimation/ekf_core.py (`propagate_nominal`, `predict_covariance`, `fuse_direct`, `inject`,
 `heading_innovation`) in its arithmetic order: the strapdown step every IMU sample, the covariance prediction
 every FILTER_DT_S (F P F^T written out on F's entries), the state history, GPS position and velocity
@@ -115,11 +116,6 @@ def phase(est) -> float | None:
     ok = est.baro_origin_m is not None and est._valid_prev == (False, False, True, True) \
         and (est.last_gps is None or est.t_s - est.last_gps.t_s < E.GPS_TIMEOUT_S)
     return PH_NO_GPS if ok else None
-
-
-def coverable(est) -> bool:
-    """Whether `ekf_step` can stand for EkfEstimator.update now (in one of its phases)."""
-    return phase(est) is not None
 
 
 def pack_state(est, es: np.ndarray) -> None:

@@ -27,23 +27,25 @@ SensorSuite.read with its models' noise rows, read from their numpy blocks), the
 samples only (autopilot/estimation/ekf_compiled.py: EkfEstimator.update, ekf_core's maths) and hands the
 reading over; the sample rows carry the estimate and the latest raw samples (fill_sensing's fields). The
 kernel covers it while nothing discrete happens: no fault active, the estimator aligned, using GPS with its
-checks passed and every validity flag true (each sensor's normals are drawn ahead to cover the stretch,
-`_Normals.rows`). A step at which the reference would decide (more normals needed than drawn ahead, a GPS
-ring full, a GPS fix failing the checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a
-flag) is taken back (the sensing state saved before it) and the reference takes it whole; at a step that
-stops after the reading (a check that may act) the sensing stands and the reference takes
-the step on from its control with the kernel's reading (`Simulation.presensed`; the step is always the next
-one the loop takes). After a stretch the suite, its models and the estimator hold what the reference would
-have left (x, P and the history are the estimator's own arrays, updated in place); while neither steps in
-Python between two stretches (only the control of an MPC solve step ran) they are not packed again.
+checks passed and every validity flag true; and disarmed before that, the alignment's sums on the pad and the
+steps after it while the GPS checks run (ekf_compiled.phase; each fix and the alignment's last step are the
+reference's). Each sensor's normals are drawn ahead to cover the stretch (`_Normals.rows`). A step at which
+the reference would decide (more normals needed than drawn ahead, a GPS ring full, a GPS fix failing the
+checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a flag) is taken back (the sensing
+state saved before it) and the reference takes it whole; at a step that stops after the reading (a check that
+may act) the sensing stands and the reference takes the step on from its control with the kernel's reading
+(`Simulation.presensed`; the step is always the next one the loop takes). After a stretch the suite, its
+models and the estimator hold what the reference would have left (x, P and the history are the estimator's own
+arrays, updated in place); while neither steps in Python between two stretches (only the control of an MPC
+solve step ran) they are not packed again.
 
 Disarmed (on the pad before arming, after the auto-disarm; Autopilot.stretch_idle) a control step runs no
 controller: the reference is the reading at rest ("ground"), the output nothing, the rows carry no internals;
 the land detector and the commander's checks as armed.
 
 What the kernels do not cover keeps the per-period loop (sitl/dynamics/period.py) or the reference: ideal
-sensors with noise, realistic sensing with a fault active or the estimator not (yet) aligned and using GPS
-(the alignment on the pad, a GPS outage, failing GPS checks), pid-mpc with the Python/OSQP upper level
+sensors with noise, realistic sensing with a fault active or the estimator not flying in flight (a GPS
+outage, failing GPS checks) and on the pad before the first fix arrives, pid-mpc with the Python/OSQP upper level
 (MPC_QP_SOLVER 0), wind that reads the position (Dryden), other modes. A linked vehicle (`sitl run`) is
 covered: the kernel stops before the data-link timeout could act, and applies a real-time solve's wall-time
 budget as the reference does. tests/test_flight_kernel.py and tests/test_flight_kernel_sensing.py hold whole
@@ -190,7 +192,10 @@ class FlightKernel:
         if self.sensing:
             suite, est = sim.sensors, sim.estimator
             if type(suite) is not SensorSuite or type(est) is not EkfEstimator or suite.faults.active \
-                    or suite._t_prev is None or None in suite.last.values() or not EC.coverable(est):
+                    or suite._t_prev is None or None in suite.last.values():
+                return None
+            ph = EC.phase(est)  # (before flying, only disarmed: the kernel has no position-loss failsafe timer)
+            if ph is None or (ph != EC.PH_FLYING and sim.autopilot.armed):
                 return None
         elif type(sim.sensors) is not SensorModel or not sim.sensors.ideal \
                 or type(sim.estimator) is not PassThroughEstimator:
