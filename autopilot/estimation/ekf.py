@@ -17,7 +17,9 @@ flags and test ratios for ESTIMATOR_STATUS (see `status()`).
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 
 import numpy as np
 
@@ -46,11 +48,20 @@ def pressure_altitude_m(pressure_pa: float) -> float:
     return 288.15 / 0.0065 * (1.0 - (pressure_pa / 101325.0) ** (1.0 / 5.25588))
 
 
-def declination_rad(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> float:
-    """Magnetic declination (east positive) from the World Magnetic Model (pygeomag), as PX4's geo lookup."""
+@functools.cache
+def _geomag():
+    """One pygeomag model per process (its first calculation reads the WMM coefficients; later ones reuse them,
+    the same numbers), calculations one at a time."""
     from pygeomag import GeoMag
 
-    return math.radians(GeoMag().calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year).d)
+    return GeoMag(), threading.Lock()
+
+
+def declination_rad(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> float:
+    """Magnetic declination (east positive) from the World Magnetic Model (pygeomag), as PX4's geo lookup."""
+    model, lock = _geomag()
+    with lock:
+        return math.radians(model.calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year).d)
 
 
 class EkfEstimator:

@@ -14,7 +14,9 @@ seed). Noise is drawn in blocks of unit normals and scaled by the current parame
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from collections import deque
 
 import numpy as np
@@ -256,11 +258,20 @@ class BaroModel:
         return BaroSample(t_s, pres, atmosphere.temperature_k(alt) - 273.15)
 
 
-def earth_field_enu_gauss(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> Vec3:
-    """The World Magnetic Model's field (pygeomag) in ENU gauss."""
+@functools.cache
+def _geomag():
+    """One pygeomag model per process: its first calculation reads the WMM coefficients (~1 ms), each later one
+    reuses them (~0.2 ms, the same numbers). A lock keeps calculations one at a time."""
     from pygeomag import GeoMag
 
-    r = GeoMag().calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year)
+    return GeoMag(), threading.Lock()
+
+
+def earth_field_enu_gauss(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> Vec3:
+    """The World Magnetic Model's field (pygeomag) in ENU gauss."""
+    model, lock = _geomag()
+    with lock:
+        r = model.calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year)
     return (r.y * 1e-5, r.x * 1e-5, -r.z * 1e-5)  # nT (north, east, down) -> gauss (east, north, up)
 
 
