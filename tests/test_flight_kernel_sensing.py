@@ -550,3 +550,37 @@ def test_alignment_on_the_pad_in_the_kernel_equals_the_reference(seed):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
     fk = sb._period_step.__self__
     assert fk.steps > 0.8 * sb.step_index and fk.exits[EXIT_SENSING] > 0 and fk.stalls == 0
+
+
+def test_gps_checks_failing_on_the_pad_equal_the_reference():
+    """On the pad with 5 satellites (< EKF2_REQ_NSATS: the checks fail fix after fix, the alignment completes on
+    its sums), then 14 from 2 s on (the checks pass after EKF2_REQ_GPS_H): the kernel's checks while aligning
+    leave the reference's reason and times (it re-runs the last fix's checks at the end of a stretch), and both
+    cores reach the same step, reason, estimator and events."""
+    runs = []
+    for core_name in ("python", "numba"):
+        sim = Simulation(SimConfig(mission=load_mission(PLAN), core=core_name, wind="table3", controller="pid",
+                                   seed=4, sensors="realistic", params={"SIM_GPS_USED": 5}))
+        col = SampleCollector()
+        sim.sinks.append(col)
+        sim.step(700)
+        mid = (sim.estimator.gps_fail_reason, sim.estimator._gps_good_since, sim.estimator.aligned)
+        sim.step(1300)
+        late = (sim.estimator.gps_fail_reason, sim.estimator.aligned, sim.estimator.ready)
+        sim.params.set("SIM_GPS_USED", 14)
+        wait_estimator_ready(sim)
+        runs.append((sim, col, mid, late))
+    (sa, ca, ma, la), (sb, cb, mb, lb) = runs
+    assert ma == mb and ma[0] == "5 satellites < EKF2_REQ_NSATS" and ma[1] is None and not ma[2]
+    assert la == lb and la[1] and not la[2]
+    assert sa.step_index == sb.step_index and sb.estimator.ready
+    ea, eb = sa.estimator, sb.estimator
+    assert np.array_equal(ea.x, eb.x) and np.array_equal(ea.P, eb.P)
+    assert (ea._gps_good_since, ea.gps_fail_reason, ea.baro_origin_m) == (eb._gps_good_since, eb.gps_fail_reason,
+                                                                         eb.baro_origin_m)
+    assert sa.events == sb.events and ca.events == cb.events
+    names = [f.name for f in fields(ca.samples[0]) if f.name != "internals"]
+    assert len(ca.samples) == len(cb.samples)
+    for x, y in zip(ca.samples, cb.samples, strict=True):
+        assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
+    assert sb._period_step.__self__.steps > 0.5 * sb.step_index

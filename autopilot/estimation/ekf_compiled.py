@@ -56,12 +56,15 @@ EP_N = 36
 # mag 16, innovations pos_h 17-18, vel 19-21, baro 22, heading 23, rejected pos 24, vel 25, baro 26,
 # heading 27, last GPS delivery 28 (-1e9: none used yet); the phase 29 (PH_*); the alignment on the pad
 # (EkfEstimator._align_step): its start 30, IMU samples 31, their accel sum 32-34 and gyro sum 35-37, mag
-# samples 38, their sum 39-41, baro samples 42, their pressure altitudes' sum 43, the declination known 44
+# samples 38, their sum 39-41, baro samples 42, their pressure altitudes' sum 43, the declination known 44;
+# the GPS checks while aligning: the time the fixes have passed them since 45 (nan: they have not), that time
+# before the stretch's last checked fix 46, a fix checked in the stretch 47
 S_T, S_TPRED, S_FSUM, S_FN, S_HI, S_HT, S_TPOS, S_TVEL, S_THGT, S_TIMU, S_TMAG, S_RATIO, S_INNOV, S_REJ, \
     S_TGPS = 0, 1, 2, 5, 6, 7, 8, 9, 10, 11, 12, 13, 17, 24, 28
 S_PHASE, S_AT0, S_AN, S_ACC, S_GYR, S_MN, S_MAG_SUM, S_BN, S_BSUM, S_DECL_KNOWN = 29, 30, 31, 32, 35, 38, 39, 42, \
     43, 44
-ES_N = 45
+S_GOOD, S_GOOD_PREV, S_CHECKED = 45, 46, 47
+ES_N = 48
 # the estimator's phase in es[S_PHASE]: flying (aligned, GPS in use, every flag valid), aligning on the pad,
 # aligned with the GPS checks still to pass (height and attitude valid, no fix used yet)
 PH_FLYING, PH_ALIGNING, PH_NO_GPS = 0.0, 1.0, 2.0
@@ -132,6 +135,7 @@ def pack_state(est, es: np.ndarray) -> None:
         es[S_MN], es[S_MAG_SUM:S_MAG_SUM + 3] = est._mag_n, est._mag_sum
         es[S_BN], es[S_BSUM] = est._baro_n, est._baro_sum
         es[S_DECL_KNOWN] = 0.0 if est.declination_rad is None else 1.0
+        es[S_GOOD] = _num(est._gps_good_since)
 
 
 def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) -> None:
@@ -147,6 +151,9 @@ def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) 
         est._mag_sum[:] = es[S_MAG_SUM:S_MAG_SUM + 3]
         est._baro_sum = s[S_BSUM]
         est.last_imu = last_imu
+        if s[S_CHECKED] != 0.0:  # the last fix's checks again, from the time before them: the reason, the time
+            est._gps_good_since = None if math.isnan(s[S_GOOD_PREV]) else s[S_GOOD_PREV]
+            est._gps_checks(last_gps)
         return
     f64 = np.float64
     est.t_s, est._t_pred = s[S_T], s[S_TPRED]
@@ -230,12 +237,21 @@ def ekf_step(ep, es, x, P, hist, m, got, t, on_ground, rd, ew):
 
 @njit(cache=True)
 def align_step(ep, es, x, m, got, t, on_ground, rd):
-    """EkfEstimator.update while aligning (_align_step): the IMU (and mag, baro) samples summed, the reading of
-    the state as new_state() left it; 1 (the reference's step) when a GPS fix arrives (its checks, the
-    declination of the first 3-D fix) or when the alignment would complete at this step (its attitude, the
+    """EkfEstimator.update while aligning (_align_step): the IMU (and mag, baro) samples summed, a fix's GPS
+    checks (_gps_checks' outcome: the time they have passed since; its reason is the reference's, from the
+    last fix, at unpack_state), the reading of the state as new_state() left it; 1 (the reference's step) at
+    the first 3-D fix (its declination) or when the alignment would complete at this step (its attitude, the
     covariance, the event)."""
     if got & GOT_GPS:
-        return 1
+        g = M_GPS
+        if es[S_DECL_KNOWN] == 0.0 and m[g + 10] >= 3:
+            return 1
+        es[S_GOOD_PREV] = es[S_GOOD]
+        es[S_CHECKED] = 1.0
+        if m[g + 10] < 3 or m[g + 11] < ep[P_REQ_NSATS] or m[g + 7] > ep[P_REQ_EPH]:
+            es[S_GOOD] = math.nan
+        elif math.isnan(es[S_GOOD]):
+            es[S_GOOD] = m[g]
     es[S_T] = t
     es[S_TIMU] = m[M_IMU]
     for i in range(3):
