@@ -207,11 +207,15 @@ PARAMS_BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAM_TABLE}
 assert all(len(p.name) <= 16 for p in PARAM_TABLE), "MAVLink param ids are at most 16 characters"
 
 
+# the defaults as the table's checks coerce them, once per process (a campaign builds a store per flight)
+_DEFAULTS: dict[str, float | int] = {p.name: p.check(p.default) for p in PARAM_TABLE}
+
+
 class ParamStore:
     """Current parameter values with validation and change listeners (a change takes effect live)."""
 
     def __init__(self, overrides: dict[str, float] | None = None) -> None:
-        self._values: dict[str, float | int] = {p.name: p.check(p.default) for p in PARAM_TABLE}
+        self._values: dict[str, float | int] = dict(_DEFAULTS)
         self._listeners: list[Callable[[str, float | int], None]] = []
         for name, value in (overrides or {}).items():
             self.set(name, value)

@@ -267,8 +267,10 @@ def _geomag():
     return GeoMag(), threading.Lock()
 
 
+@functools.lru_cache(maxsize=64)
 def earth_field_enu_gauss(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> Vec3:
-    """The World Magnetic Model's field (pygeomag) in ENU gauss."""
+    """The World Magnetic Model's field (pygeomag) in ENU gauss (a pure function of its arguments: kept for the
+    homes a process has seen, a campaign's flights share one)."""
     model, lock = _geomag()
     with lock:
         r = model.calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year)
