@@ -330,3 +330,22 @@ def test_deviation_statistics_are_their_definitions():
     norm2 = [float(x * x + y * y + z * z) for x, y, z in d]
     assert got["rms_3d"] == pytest.approx(math.sqrt(sum(norm2) / len(norm2)), rel=1e-12)
     assert _stats(np.zeros((0, 3)))["rms_3d"] is None
+
+
+def test_metrics_shortcuts_are_numpys_arithmetic():
+    """compute_metrics' shortcuts give numpy's general forms bit for bit: the row norms np.linalg.norm's, the
+    (3, N) mean/max |d| _stats' subset, and the rpm extremes of the rates scaled after the min/max (a positive
+    factor keeps the order) those of the scaled rates; on random series with signed zeros and ties."""
+    from autopilot.mission import metrics as M
+
+    rng = np.random.default_rng(12)
+    for n in (1, 7, 8, 129, 5000):
+        d = rng.normal(0.0, 1.0, (n, 3)) * 10.0 ** rng.integers(-6, 3, (n, 3))
+        d[0, 0] = -0.0
+        assert np.array_equal(M._row_norms(d), np.linalg.norm(d, axis=1))
+        full = M._stats(d)
+        assert M._abs_stats(np.ascontiguousarray(d.T)) == {k: full[k] for k in ("mean_abs", "max_abs")}
+        r = np.abs(d) * 1e3
+        r[n // 2] = r[0]
+        assert (r.min() * M.RPM_PER_RADPS, r.max() * M.RPM_PER_RADPS) == \
+            ((r * M.RPM_PER_RADPS).min(), (r * M.RPM_PER_RADPS).max())

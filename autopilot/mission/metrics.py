@@ -88,6 +88,12 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+def _row_norms(a: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(a, axis=1) of a real (N, 3) array, its own arithmetic (the square root of the row sums of
+    a * a), without its copies (conj) and checks."""
+    return np.sqrt(np.add.reduce(a * a, axis=1))
+
+
 def _stats(d: np.ndarray) -> dict:
     """mean |d|, max |d| and rms per axis, and the rms of the 3-D norm, of an (N, 3) series."""
     if len(d) == 0:
@@ -97,6 +103,14 @@ def _stats(d: np.ndarray) -> dict:
     sq = t * t
     return {"mean_abs": a.mean(axis=1).tolist(), "max_abs": a.max(axis=1).tolist(),
             "rms": np.sqrt(sq.mean(axis=1)).tolist(), "rms_3d": float(np.sqrt((sq[0] + sq[1] + sq[2]).mean()))}
+
+
+def _abs_stats(t: np.ndarray) -> dict:
+    """_stats' mean |d| and max |d| per axis, of a (3, N) series (each axis a contiguous row)."""
+    if t.shape[1] == 0:
+        return {"mean_abs": [None] * 3, "max_abs": [None] * 3}
+    a = np.abs(t)
+    return {"mean_abs": a.mean(axis=1).tolist(), "max_abs": a.max(axis=1).tolist()}
 
 
 def _selector(idx: np.ndarray):
@@ -127,7 +141,7 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
     if len(idx) == 0:
         return None
     sel = _selector(idx)
-    f = np.linalg.norm(s.wind_mps[sel], axis=1)
+    f = _row_norms(s.wind_mps[sel])
     peak = float(f.max())
     if peak <= 1e-9:
         return None
@@ -167,20 +181,29 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
     d = s.pos_m[sel] - ref
     chi = s.heading_rad[sel]
     c, sn = np.cos(chi), np.sin(chi)
-    path = np.stack([c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]], axis=1) if len(idx) \
-        else np.zeros((0, 3))
-    att = np.zeros((len(idx), 3))
+    # the path and attitude deviations built axis by axis as (3, N) rows (what _stats reduces along)
+    path, att = np.empty((3, len(idx))), np.empty((3, len(idx)))
     if len(idx):
-        att[:, 0:2] = s.euler_rad[sel, 0:2] - s.att_sp_rad[sel, 0:2]
-        att[:, 2] = _wrap(s.euler_rad[sel, 2] - s.ref_yaw_rad[sel])
-    dev3 = np.linalg.norm(d, axis=1) if len(idx) else np.zeros(0)
+        path[0] = c * d[:, 0] + sn * d[:, 1]
+        path[1] = -sn * d[:, 0] + c * d[:, 1]
+        path[2] = d[:, 2]
+        e, sp = s.euler_rad[sel], s.att_sp_rad[sel]
+        att[0] = e[:, 0] - sp[:, 0]
+        att[1] = e[:, 1] - sp[:, 1]
+        att[2] = _wrap(e[:, 2] - s.ref_yaw_rad[sel])
+    dev3 = _row_norms(d) if len(idx) else np.zeros(0)
     airborne = ~s.on_ground
-    rpm = s.rotor_radps[airborne] * RPM_PER_RADPS
+    # (the rates of the airborne samples, a view when they are one run; a positive factor keeps their order, so
+    # the rpm's min and max are the factor times the rates')
+    r_air = s.rotor_radps[_selector(np.nonzero(airborne)[0])]
     segs = []
     seg_list = segments(s, idx)
     for k, (name, a, b) in enumerate(seg_list):
         t_end = float(s.t_s[seg_list[k + 1][1]]) if k + 1 < len(seg_list) else float(s.t_s[b - 1])
-        dd = s.pos_m[a:b] - np.column_stack([s.ref_pos_m[a:b, :2], np.maximum(s.ref_pos_m[a:b, 2], 0.0)])
+        if isinstance(sel, slice):  # (the window one run: the segment's rows of d, the same differences)
+            dd = d[a - sel.start:b - sel.start]
+        else:
+            dd = s.pos_m[a:b] - np.column_stack([s.ref_pos_m[a:b, :2], np.maximum(s.ref_pos_m[a:b, 2], 0.0)])
         segs.append({"name": name, "t_start": float(s.t_s[a]), "t_end": t_end, "deviation_m": _stats(dd)})
     u_abs = np.abs(s.u[sel]) if len(idx) else np.zeros((0, 4))
     last = len(s.t_s) - 1
@@ -200,11 +223,12 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         "sim_time_s": sim_t, "wall_time_s": wall,
         "real_time_factor": (sim_t / wall) if wall else None,
         "deviation_m": stats,
-        "path_deviation_m": {k: v for k, v in _stats(path).items() if k in ("mean_abs", "max_abs")},
-        "attitude_deviation_rad": {k: v for k, v in _stats(att).items() if k in ("mean_abs", "max_abs")},
+        "path_deviation_m": _abs_stats(path),
+        "attitude_deviation_rad": _abs_stats(att),
         "u_mean_abs": [float(x) for x in u_abs.mean(axis=0)] if len(idx) else [None] * 4,
         "u1_mean_n": float(np.ascontiguousarray(s.u[sel, 0]).mean()) if len(idx) else None,
-        "rotor_rpm": {"min": float(rpm.min()) if rpm.size else None, "max": float(rpm.max()) if rpm.size else None},
+        "rotor_rpm": {"min": float(r_air.min() * RPM_PER_RADPS) if r_air.size else None,
+                      "max": float(r_air.max() * RPM_PER_RADPS) if r_air.size else None},
         "segments": segs,
         "recovery_time_s": recovery_time(s, idx, dev3, meta.get("calm_level_m")),
         "landed": landed,
