@@ -346,10 +346,14 @@ def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0, chunk: int = 10
     t_end = sim.t_s + limit_s
     fk = getattr(sim._period_step, "__self__", None)
     if fk is not None and not sim.estimator.ready:
-        n = 0
-        while (sim.step_index + n * chunk) * sim.dt_s < t_end:  # (the loop below's chunks, to the step)
+        # the chunks the loop below would step at most: the fewest n with (k + n chunk) dt >= t_end
+        k, dt = sim.step_index, sim.dt_s
+        n = max(0, int((t_end / dt - k) / chunk) - 2)
+        while n > 0 and (k + (n - 1) * chunk) * dt >= t_end:
+            n -= 1
+        while (k + n * chunk) * dt < t_end:
             n += 1
-        fk.step_until(sim, lambda: sim.estimator.ready, chunk, sim.step_index + n * chunk)
+        fk.step_until(sim, lambda: sim.estimator.ready, chunk, k + n * chunk)
     while not sim.estimator.ready and sim.t_s < t_end:
         sim.step(chunk)
     if not sim.estimator.ready:

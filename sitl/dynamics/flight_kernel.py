@@ -192,8 +192,8 @@ class FlightKernel:
         if self.sensing:
             suite, est = sim.sensors, sim.estimator
             if type(suite) is not SensorSuite or type(est) is not EkfEstimator or suite.faults.active \
-                    or suite._t_prev is None or None in suite.last.values():
-                return None
+                    or suite._t_prev is None or any(suite.last[u] is None for u in ("imu", "baro", "mag")):
+                return None  # (no GPS fix yet is fine: the kernel hands back the first, rows show none yet)
             ph = EC.phase(est)  # (before flying, only disarmed: the kernel has no position-loss failsafe timer)
             if ph is None or (ph != EC.PH_FLYING and sim.autopilot.armed):
                 return None

@@ -79,11 +79,13 @@ class SampleBlock:
                              _z(c[63], c[64], c[65]), c[104], c[105], c[106], c[107])]
         sensing = ()
         if self.est_flags is not None:  # FlightSample's fields after internals, in order
+            gps = (c[86], _z(c[87], c[88], c[89]), _z(c[90], c[91], c[92]), c[93], c[94], map(int, c[95]),
+                   map(int, c[96]))
+            if any(t != t for t in c[86]):  # rows from before the first fix (its time nan): None, as fill_sensing
+                gps = tuple(zip(*(_gps_fields(r) for r in _z(*c[86:97])), strict=True))
             sensing = (_z(c[66], c[67], c[68]), _z(c[69], c[70], c[71]), _z(c[72], c[73], c[74], c[75]),
                        _z(c[76], c[77], c[78]), rep(self.est_flags), c[79], _z(c[80], c[81], c[82]),
-                       _z(c[83], c[84], c[85]), c[86], _z(c[87], c[88], c[89]), _z(c[90], c[91], c[92]), c[93],
-                       c[94], map(int, c[95]), map(int, c[96]), c[97], c[98], c[99], c[100],
-                       _z(c[101], c[102], c[103]))
+                       _z(c[83], c[84], c[85]), *gps, c[97], c[98], c[99], c[100], _z(c[101], c[102], c[103]))
         return list(map(
             FlightSample, c[0], _z(c[1], c[2], c[3]), _z(c[4], c[5], c[6]), _z(c[7], c[8], c[9], c[10]),
             _z(c[11], c[12], c[13]), _z(c[14], c[15], c[16]), _z(c[52], c[53], c[54]), map(bool, c[17]),
@@ -141,6 +143,14 @@ def series_of_parts(parts: list):
     columns["on_ground"] = columns["on_ground"] != 0.0
     return FlightSeries(**columns, heading_rad=per_sample(heading, float), in_mission=per_sample(in_mission, bool),
                         stage=list(itertools.chain.from_iterable(stage)))
+
+
+def _gps_fields(r: tuple) -> tuple:
+    """One row's GPS fields (columns 86-96: t, lat lon alt, vel ENU, eph, epv, satellites, fix) as FlightSample
+    holds them; all None before the first fix."""
+    if r[0] != r[0]:
+        return (None,) * 7
+    return r[0], r[1:4], r[4:7], r[7], r[8], int(r[9]), int(r[10])
 
 
 def _z(*columns):

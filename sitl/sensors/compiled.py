@@ -79,6 +79,9 @@ def fix_row(g: GpsSample) -> tuple:
             g.satellites)
 
 
+NO_FIX = (math.nan,) * GQ_N  # the GPS part of `last` before the first fix arrives (SensorSuite.last's None)
+
+
 def fix_of(r: list) -> GpsSample:
     return GpsSample(r[0], r[1], r[2], r[3], (r[4], r[5], r[6]), r[7], r[8], r[9], int(r[10]), int(r[11]))
 
@@ -94,8 +97,8 @@ def pack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np.n
     for i, g in enumerate(pend):
         gq[i] = fix_row(g)
     li, lg, lb, lm = (suite.last[u] for u in ("imu", "gps", "baro", "mag"))
-    last[:] = (li.t_s, li.dt_s, *li.gyro_radps, *li.accel_mps2, *fix_row(lg), lb.t_s, lb.pressure_pa,
-               lb.temperature_c, lm.t_s, *lm.field_gauss)
+    last[:] = (li.t_s, li.dt_s, *li.gyro_radps, *li.accel_mps2, *(NO_FIX if lg is None else fix_row(lg)), lb.t_s,
+               lb.pressure_pa, lb.temperature_c, lm.t_s, *lm.field_gauss)
     for j, m in enumerate((imu, gps, baro, mag)):
         nk[j] = m.noise.k
     return True
@@ -126,7 +129,8 @@ def unpack_state(suite, ss: np.ndarray, last: np.ndarray, gq: np.ndarray, nk: np
     lv = suite.last
     li = ImuSample(L[0], L[1], (L[2], L[3], L[4]), (L[5], L[6], L[7]))
     lv["imu"] = li
-    if L[M_GPS] != lv["gps"].t_s:  # (a sample's time tells it from the one before)
+    lg = lv["gps"]
+    if (L[M_GPS] != lg.t_s) if lg is not None else not math.isnan(L[M_GPS]):  # (a sample's time tells it)
         lv["gps"] = fix_of(L[8:20])
     if L[20] != lv["baro"].t_s:
         lv["baro"] = BaroSample(L[20], L[21], L[22])
