@@ -30,7 +30,16 @@ from numba import njit
 
 from autopilot.compiled_cache import track
 from autopilot.estimation import ekf as E
-from autopilot.estimation import ekf_core as core
+from autopilot.estimation import ekf_core_compiled as _core_compiled
+from autopilot.estimation.ekf_core_compiled import (  # noqa: F401 (tests and callers reach them here)
+    _exp_half,
+    fuse_direct,
+    heading_innovation,
+    inject,
+    predict_covariance,
+    propagate_nominal,
+    remainder,
+)
 from autopilot.estimation.measurements import GpsSample, ImuSample
 from autopilot.types import SensorReading
 
@@ -383,160 +392,6 @@ def _output(x, m, t, on_ground, rd):
     rd[20] = t
 
 
-# ---------------------------------------------------------------------------------------------- ekf_core's maths
-@njit(cache=True)
-def _exp_half(hx, hy, hz):
-    """ekf_core.exp_half: the unit quaternion exp((hx, hy, hz)) of a half rotation vector (the series below
-    SMALL_H2, the same expression)."""
-    h2 = hx * hx + hy * hy + hz * hz
-    if h2 < core.SMALL_H2:
-        c = 1.0 - h2 * (core.C2 - h2 * (core.C4 - h2 * core.C6))
-        s = 1.0 - h2 * (core.S2 - h2 * (core.S4 - h2 * core.S6))
-        return c, hx * s, hy * s, hz * s
-    ang = math.sqrt(h2)
-    s = math.sin(ang) / ang
-    return math.cos(ang), hx * s, hy * s, hz * s
-
-
-@njit(cache=True, inline="always")
-def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
-    """ekf_core.propagate_nominal."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    vx0, vy0, vz0 = x[3], x[4], x[5]
-    wx, wy, wz = gx - x[10], gy - x[11], gz - x[12]
-    fx, fy, fz = ax - x[13], ay - x[14], az - x[15]
-    awx = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
-    awy = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
-    awz = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
-    vx1 = vx0 + awx * dt
-    vy1 = vy0 + awy * dt
-    vz1 = vz0 + (awz - g) * dt
-    dw, dx_, dy_, dz_ = _exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
-    nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
-    nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
-    ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
-    nz = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    x[0] = x[0] + 0.5 * (vx0 + vx1) * dt
-    x[1] = x[1] + 0.5 * (vy0 + vy1) * dt
-    x[2] = x[2] + 0.5 * (vz0 + vz1) * dt
-    x[3], x[4], x[5] = vx1, vy1, vz1
-    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
-    return awx, awy, awz
-
-
-@njit(cache=True)
-def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
-    """ekf_core.predict_covariance: P <- F P F^T + Q on F's few entries, the same sums in the same order; F P in
-    the workspace (no allocation)."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    # -R T, R as ekf_core.quat_to_rot
-    a00, a01, a02 = -(1 - 2 * (qy * qy + qz * qz)) * T, -(2 * (qx * qy - qw * qz)) * T, -(2 * (qx * qz + qw * qy)) * T
-    a10, a11, a12 = -(2 * (qx * qy + qw * qz)) * T, -(1 - 2 * (qx * qx + qz * qz)) * T, -(2 * (qy * qz - qw * qx)) * T
-    a20, a21, a22 = -(2 * (qx * qz - qw * qy)) * T, -(2 * (qy * qz + qw * qx)) * T, -(1 - 2 * (qx * qx + qy * qy)) * T
-    s37, s38, s46, s48, s56, s57 = fz * T, -fy * T, -fz * T, fx * T, fy * T, -fx * T
-    FP = ew[0]
-    n = P.shape[0]
-    for j in range(n):
-        for i in range(3):
-            FP[i, j] = P[i, j] + T * P[3 + i, j]
-        FP[3, j] = P[3, j] + s37 * P[7, j] + s38 * P[8, j] + a00 * P[12, j] + a01 * P[13, j] + a02 * P[14, j]
-        FP[4, j] = P[4, j] + s46 * P[6, j] + s48 * P[8, j] + a10 * P[12, j] + a11 * P[13, j] + a12 * P[14, j]
-        FP[5, j] = P[5, j] + s56 * P[6, j] + s57 * P[7, j] + a20 * P[12, j] + a21 * P[13, j] + a22 * P[14, j]
-        FP[6, j] = P[6, j] + a00 * P[9, j] + a01 * P[10, j] + a02 * P[11, j]
-        FP[7, j] = P[7, j] + a10 * P[9, j] + a11 * P[10, j] + a12 * P[11, j]
-        FP[8, j] = P[8, j] + a20 * P[9, j] + a21 * P[10, j] + a22 * P[11, j]
-        for i in range(9, n):
-            FP[i, j] = P[i, j]
-    for r in range(n):
-        for i in range(3):
-            P[r, i] = FP[r, i] + T * FP[r, 3 + i]
-        P[r, 3] = FP[r, 3] + s37 * FP[r, 7] + s38 * FP[r, 8] + a00 * FP[r, 12] + a01 * FP[r, 13] + a02 * FP[r, 14]
-        P[r, 4] = FP[r, 4] + s46 * FP[r, 6] + s48 * FP[r, 8] + a10 * FP[r, 12] + a11 * FP[r, 13] + a12 * FP[r, 14]
-        P[r, 5] = FP[r, 5] + s56 * FP[r, 6] + s57 * FP[r, 7] + a20 * FP[r, 12] + a21 * FP[r, 13] + a22 * FP[r, 14]
-        P[r, 6] = FP[r, 6] + a00 * FP[r, 9] + a01 * FP[r, 10] + a02 * FP[r, 11]
-        P[r, 7] = FP[r, 7] + a10 * FP[r, 9] + a11 * FP[r, 10] + a12 * FP[r, 11]
-        P[r, 8] = FP[r, 8] + a20 * FP[r, 9] + a21 * FP[r, 10] + a22 * FP[r, 11]
-        for i in range(9, n):
-            P[r, i] = FP[r, i]
-    qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
-    qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
-    for i in range(3):
-        P[3 + i, 3 + i] += qa
-        P[6 + i, 6 + i] += qg
-        P[9 + i, 9 + i] += qbg
-        P[12 + i, 12 + i] += qba
-
-
-@njit(cache=True)
-def inject(x, dx):
-    """ekf_core.inject: x <- x [+] dx."""
-    for i in range(6):
-        x[i] += dx[i]
-    for i in range(6):
-        x[10 + i] += dx[9 + i]
-    dw, ex, ey, ez = _exp_half(0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8])
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    nw = dw * qw - ex * qx - ey * qy - ez * qz
-    nx = dw * qx + ex * qw + ey * qz - ez * qy
-    ny = dw * qy - ex * qz + ey * qw + ez * qx
-    nz = dw * qz + ex * qy - ey * qx + ez * qw
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
-
-
-@njit(cache=True)
-def fuse_direct(x, P, i, innov, r_var, gate, kr):
-    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: rows 0 and 1 the
-    gain and P's row i before the update (the workspace's, no allocation)."""
-    s = P[i, i] + r_var
-    ratio = innov * innov / (gate * gate * s)
-    if ratio > 1.0:
-        return ratio
-    n = P.shape[0]
-    for a in range(n):
-        kr[0, a] = P[a, i] / s
-        kr[1, a] = P[i, a]
-    for a in range(n):
-        for b in range(n):
-            P[a, b] -= kr[0, a] * kr[1, b]
-    for a in range(n):  # 0.5 (P + P^T): both halves get the same sum
-        for b in range(a, n):
-            v = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = v
-            P[b, a] = v
-    for a in range(n):
-        kr[0, a] = kr[0, a] * innov
-    inject(x, kr[0])
-    return ratio
-
-
-@njit(cache=True)
-def heading_innovation(x, mx, my, mz, declination_rad):
-    """ekf_core.heading_innovation."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    ex = (1 - 2 * (qy * qy + qz * qz)) * mx + 2 * (qx * qy - qw * qz) * my + 2 * (qx * qz + qw * qy) * mz
-    ny = 2 * (qx * qy + qw * qz) * mx + (1 - 2 * (qx * qx + qz * qz)) * my + 2 * (qy * qz - qw * qx) * mz
-    seen = math.atan2(ny, ex)
-    expected = 0.5 * math.pi - declination_rad
-    return remainder(expected - seen, 2.0 * math.pi)
-
-
-@njit(cache=True)
-def remainder(x, y):
-    """math.remainder (IEEE 754) for finite x and y != 0, as CPython's m_remainder computes it (exact)."""
-    absx, absy = abs(x), abs(y)
-    m = np.fmod(absx, absy)  # (exact, as the C library's fmod)
-    c = absy - m
-    if m < c:
-        r = m
-    elif m > c:
-        r = -c
-    else:
-        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
-    return math.copysign(1.0, x) * r
-
-
 @njit(cache=True)
 def to_enu(ep, lat_deg, lon_deg, alt):
     """LocalFrame.to_enu's east and north: pymap3d.geodetic2ecef of the point, minus the origin's, rotated by
@@ -557,4 +412,4 @@ def to_enu(ep, lat_deg, lon_deg, alt):
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
-track(globals(), E, core)
+track(globals(), E, _core_compiled)

@@ -68,10 +68,10 @@ from autopilot.control import compiled as C
 from autopilot.control import mpc_compiled as mc
 from autopilot.control.mpc import AdaptivePidMpc
 from autopilot.control.pid import PidCascade
-from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation.ekf import EkfEstimator, PassThroughEstimator
 from autopilot.navigator import LANDED_CONFIRM_S, Touchdown
 from autopilot.types import ControlOutput, RefSample, SensorReading
+from sitl.dynamics.kernel_sensing import KernelSensing
 from sitl.dynamics.period import step_periods
 from sitl.dynamics.sample_block import SampleBlock
 from sitl.dynamics.stretch_kernel import (
@@ -90,7 +90,6 @@ from sitl.dynamics.stretch_kernel import (
     OPEN_STRETCH,
     RD_N,
     SL_N,
-    SNAP_N,
     SV_N,
     WIND_BLOCK,
     fill_geodetic,
@@ -124,19 +123,7 @@ class FlightKernel:
         self._stop_k = -1  # the step at which the last stretch stopped for an MPC solve or after its sensing
         self.geo = np.array([*sim.autopilot.frame.geodetic_params(), 3.0])
         self.sensing = type(sim.sensors) is SensorSuite  # realistic sensing: the compiled sensors and EKF
-        self.ss, self.last, self.es = np.zeros(SC.SS_N), np.zeros(SC.LS_N), np.zeros(EC.ES_N)
-        self.gq, self.nk = np.zeros((SC.RING_N, SC.GQ_N)), np.zeros(4, dtype=np.int64)
-        self.snap, self.snap_nk, self.snap_p = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64), np.zeros((15, 15))
-        self.sp, self.ep = np.zeros(SC.SP_N), np.zeros(EC.EP_N)
-        self.ew = EC.workspace()  # the EKF's scratch arrays (a step allocates nothing)
-        self._no_est = (np.zeros(16), np.zeros((15, 15)), np.zeros((EC.HIST_N, 6)))
-        self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (placeholders: warm-up, ideal sensing)
-        self.sgeo = self.geo
-        # (last IMU sample, estimator time) as the last stretch left the suite and
-        # the estimator: while neither has stepped since, the arrays still hold their state (no packing)
-        self._synced: tuple | None = None
-        if self.sensing:
-            self.sgeo = np.array([*sim.sensors.gps.frame.geodetic_params(), 3.0])
+        self.sn = KernelSensing(sim, self.rd, self.geo)  # their arrays (placeholders with ideal sensing)
         self._dirty = True  # parameter-derived arrays to rebuild (any parameter set)
         self._el = None  # (element, its t0, packed, its stage sample, end time)
         self._winds = None  # (first step, series (n, 3)) for the cached element
@@ -157,15 +144,11 @@ class FlightKernel:
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
                     self.ref, self.bw, self.bm, self.ck, np.zeros((1, 3)), self.wind_last, self.smp,
-                    KIND_PID, *self._no_mem, 0, *self._sensing_arrays(*self._no_noise, *self._no_est), *self._no_qp,
+                    KIND_PID, *self._no_mem, 0, *self.sn.idle_arrays(), *self._no_qp,
                     self.pid_i, self.mix_f, self.sl, self.sv, 0)
         fill_geodetic(self.smp[:0], self.geo)
         if self.sensing:
             SC.fill_normals(np.random.default_rng(0), np.empty((1, 1)))  # (a throwaway generator)
-
-    def _sensing_arrays(self, n_imu, n_gps, n_baro, n_mag, x, P, hist) -> tuple:
-        return (self.sp, self.ss, self.nk, self.gq, self.last, n_imu, n_gps, n_baro, n_mag, self.sgeo, self.ep,
-                self.es, x, P, hist, self.snap, self.snap_nk, self.snap_p, self.ew)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params
@@ -180,9 +163,7 @@ class FlightKernel:
         self.bw[7:] = (float(p["SIM_KM"]), float(b.cells), float(p["BAT1_V_CHARGED"]), float(p["BAT1_V_EMPTY"]),
                        b.capacity_mah, 0.0, 1.6)
         if self.sensing:
-            self.sp = SC.pack_params(sim.sensors, sim.quad)
-            self.ep = EC.pack_params(sim.estimator)
-            self._synced = None
+            self.sn.parameters()
         self._el = self._winds = None
         self._dirty = False
 
@@ -190,12 +171,7 @@ class FlightKernel:
         """(element, commander inputs, timers) if the state lets a stretch start at this control step."""
         sim = self.sim
         if self.sensing:
-            suite, est = sim.sensors, sim.estimator
-            if type(suite) is not SensorSuite or type(est) is not EkfEstimator or suite.faults.active \
-                    or suite._t_prev is None or any(suite.last[u] is None for u in ("imu", "baro", "mag")):
-                return None  # (no GPS fix yet is fine: the kernel hands back the first, rows show none yet)
-            ph = EC.phase(est)  # (before flying, only disarmed: the kernel has no position-loss failsafe timer)
-            if ph is None or (ph != EC.PH_FLYING and sim.autopilot.armed):
+            if not self.sn.covers():
                 return None
         elif type(sim.sensors) is not SensorModel or not sim.sensors.ideal \
                 or type(sim.estimator) is not PassThroughEstimator:
@@ -291,11 +267,11 @@ class FlightKernel:
             sl[:] = (last["solve_ms"], mc.status_code(last["status"]), float(last["fallback"]), last["iters"],
                      self.ctrl.qp.cfg.budget_s, cu.stage_code(ref0.stage), 0.0)
         if self.sensing:
-            sensing = self._pack_sensing(bound)
+            sensing = self.sn.pack(bound)
             if sensing is None:
                 return 0
         else:
-            sensing = self._sensing_arrays(*self._no_noise, *self._no_est)
+            sensing = self.sn.idle_arrays()
         mode = quad.prepare(dt)
         in_mission = sim.in_mission_window()
         # this stretch's sample rows: a fresh buffer the block keeps (no copy); the warm-up's when none is taken
@@ -321,54 +297,6 @@ class FlightKernel:
         self.steps += k - k0
         return k - k0
 
-    def _noise(self, bound: int) -> list:
-        """Each sensor's normals for a stretch of `bound` steps (its rows drawn ahead to cover it: one per
-        control step for the IMU, one per sample period for the others), their indices into self.nk."""
-        sim, sp = self.sim, self.sp
-        suite = sim.sensors
-        steps_s = bound * sim.dt_s
-        need = bound // sim.ctrl_div + 2
-        out = []
-        for j, (m, period) in enumerate(((suite.imu, 0.0), (suite.gps, sp[SC.P_GPS_PERIOD]),
-                                         (suite.baro, sp[SC.P_BARO_PERIOD]), (suite.mag, sp[SC.P_MAG_PERIOD]))):
-            n = need if period <= 0.0 else min(need, int(steps_s / period) + 2)
-            out.append(m.noise.rows(n, SC.fill_normals))
-            self.nk[j] = m.noise.k
-        return out
-
-    def _pack_sensing(self, bound: int) -> tuple | None:
-        """The suite's and the estimator's state into the kernel's arrays (None: a state they cannot hold)."""
-        suite, est = self.sim.sensors, self.sim.estimator
-        s = self._synced
-        synced = s is not None and suite.last["imu"] is s[0] and est.last_imu is s[0] and est.t_s == s[1] \
-            and suite._t_prev == s[1]  # (then the arrays still hold the suite's and the estimator's state)
-        if not synced:
-            if not SC.pack_state(suite, self.ss, self.last, self.gq, self.nk):
-                return None
-            EC.pack_state(est, self.es)
-            ep = self.ep
-            ep[EC.P_DECL] = est.declination_rad or 0.0
-            ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = EC._num(est.baro_origin_m), EC._num(est._gps_good_since)
-        self._args = self._sensing_arrays(*self._noise(bound), est.x, est.P, est._hist)
-        return self._args
-
-    def _unpack_sensing(self, k: int, sensed: bool):
-        """The kernel's arrays back into the suite and the estimator; returns the reading of the last control
-        step that ran (EkfEstimator._output's). sensed: step k's sensing ran too (the state is as after it):
-        its reading goes to Simulation.presensed for the reference's control of step k."""
-        sim = self.sim
-        suite, est = sim.sensors, sim.estimator
-        imu = SC.unpack_state(suite, self.ss, self.last, self.gq, self.nk)
-        EC.unpack_state(est, self.es, imu, suite.last["gps"])
-        before = est if self.es[EC.S_PHASE] != EC.PH_FLYING else None  # (a stretch stays in its phase)
-        est._reading = EC.reading_of(self.rd, self.last, before)
-        self._synced = (imu, est.t_s)
-        if not sensed:
-            return est._reading
-        sim.presensed = (k, est._reading)
-        o = SC.SS_N + SC.LS_N + EC.ES_N + 16  # the snapshot's reading and measurements from before step k
-        return EC.reading_of(self.snap[o:o + RD_N], self.snap[SC.SS_N:SC.SS_N + SC.LS_N], before)
-
     def _commit(self, el, k, ns, ps, bw, bm, in_mission, reason, sensed, smp) -> None:
         sim, ap, quad, ck = self.sim, self.sim.autopilot, self.sim.quad, self.ck
         quad.stepped(float(self.clock[0]))
@@ -380,7 +308,7 @@ class FlightKernel:
         if ck[12] >= 0.0:  # a control step ran: the reading, reference and output it left
             t_c = float(ck[12])
             if self.sensing:
-                reading = self._unpack_sensing(k, sensed)
+                reading = self.sn.unpack(k, sensed)
             else:
                 r = self.rd.tolist()
                 reading = SensorReading(r[20], (r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8], r[9]),
