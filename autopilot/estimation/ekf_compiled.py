@@ -92,16 +92,16 @@ def pack_params(est) -> np.ndarray:
                      min(E.HIST_N - 1, int(round(p("EKF2_GPS_DELAY") * 1e-3 / E.HIST_DT_S))),
                      p("EKF2_GPS_P_NOISE"), p("EKF2_GPS_V_NOISE"), p("EKF2_GPS_P_GATE"), p("EKF2_GPS_V_GATE"),
                      p("EKF2_BARO_NOISE") ** 2, p("EKF2_BARO_GATE"), p("EKF2_HEAD_NOISE") ** 2, p("EKF2_HDG_GATE"),
-                     est.declination_rad or 0.0, _num(est.baro_origin_m), 2.0, a ** 2, a, b, (b / a) ** 2)
+                     est.declination_rad or 0.0, nan_if_none(est.baro_origin_m), 2.0, a ** 2, a, b, (b / a) ** 2)
     ep[P_ECEF0:P_ECEF0 + 3] = pymap3d.geodetic2ecef(f.lat0, f.lon0, f.alt0)
     ep[P_CLON0:P_SLAT0 + 1] = (np.cos(lon0), np.sin(lon0), np.cos(lat0), np.sin(lat0))
     ep[P_H_SCALE:P_H_EXP + 1] = (288.15 / 0.0065, 101325.0, 1.0 / 5.25588)  # ekf.pressure_altitude_m
     ep[P_REQ_NSATS:P_REQ_H + 1] = (est.params["EKF2_REQ_NSATS"], p("EKF2_REQ_EPH"), p("EKF2_REQ_GPS_H"))
-    ep[P_GOOD_SINCE] = _num(est._gps_good_since)
+    ep[P_GOOD_SINCE] = nan_if_none(est._gps_good_since)
     return ep
 
 
-def _num(v: float | None) -> float:
+def nan_if_none(v: float | None) -> float:
     """A figure the estimator has not yet (None before the alignment, the GPS checks) as nan in ep."""
     return math.nan if v is None else v
 
@@ -144,7 +144,7 @@ def pack_state(est, es: np.ndarray) -> None:
         es[S_MN], es[S_MAG_SUM:S_MAG_SUM + 3] = est._mag_n, est._mag_sum
         es[S_BN], es[S_BSUM] = est._baro_n, est._baro_sum
         es[S_DECL_KNOWN] = 0.0 if est.declination_rad is None else 1.0
-        es[S_GOOD] = _num(est._gps_good_since)
+        es[S_GOOD] = nan_if_none(est._gps_good_since)
 
 
 def unpack_state(est, es: np.ndarray, last_imu: ImuSample, last_gps: GpsSample) -> None:

@@ -93,7 +93,8 @@ class KernelSensing:
             EC.pack_state(est, self.es)
             ep = self.ep
             ep[EC.P_DECL] = est.declination_rad or 0.0
-            ep[EC.P_BARO_ORIGIN], ep[EC.P_GOOD_SINCE] = EC._num(est.baro_origin_m), EC._num(est._gps_good_since)
+            ep[EC.P_BARO_ORIGIN] = EC.nan_if_none(est.baro_origin_m)
+            ep[EC.P_GOOD_SINCE] = EC.nan_if_none(est._gps_good_since)
         return self.arrays(*self._noise(bound), est.x, est.P, est._hist)
 
     def unpack(self, k: int, sensed: bool):
