@@ -119,6 +119,10 @@ def series_of_parts(parts: list):
     from autopilot.mission.metrics import FlightSeries
 
     parts = [p for p in parts if len(p)]
+    # the FlightSample parts' rows in one pass (the reference's steps between stretches leave many short lists)
+    listed = [r for p in parts if not isinstance(p, SampleBlock) for r in p]
+    listed_rows = _rows_of_records(listed) if listed else None
+    at = 0
     rows, lengths, heading, in_mission, stage = [], [], [], [], []
     for p in parts:
         n = len(p)
@@ -129,7 +133,8 @@ def series_of_parts(parts: list):
             in_mission.append(p.in_mission)
             stage.append((p.stage,) * n)
         else:
-            rows.append(_rows_of_records(p))
+            rows.append(listed_rows[at:at + n])
+            at += n
             heading.append(np.fromiter((r.heading_rad for r in p), dtype=float, count=n))
             in_mission.append(np.fromiter((bool(r.in_mission) for r in p), dtype=bool, count=n))
             stage.append([str(r.stage) for r in p])
