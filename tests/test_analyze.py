@@ -349,3 +349,31 @@ def test_metrics_shortcuts_are_numpys_arithmetic():
         r[n // 2] = r[0]
         assert (r.min() * M.RPM_PER_RADPS, r.max() * M.RPM_PER_RADPS) == \
             ((r * M.RPM_PER_RADPS).min(), (r * M.RPM_PER_RADPS).max())
+
+
+def test_compiled_window_arrays_are_numpys():
+    """metrics_compiled.window_arrays (one compiled pass over a one-run window) gives _window's numpy arrays bit
+    for bit: random series with references below the ground, signed zeros, NaN, yaw far outside +-pi, and both
+    layouts (views into sample rows, arrays of their own)."""
+    from autopilot.mission import metrics as M
+
+    rng = np.random.default_rng(21)
+    n = 3000
+    rows = rng.normal(0.0, 1.0, (n, 45)) * 10.0 ** rng.integers(-6, 3, (n, 45))
+    rows[:40, 20] = -0.0  # ref z
+    rows[40:80, 20] = -rng.random(40)  # below the ground
+    rows[100, 1] = np.nan
+    rows[:, 13] *= 50.0  # yaw
+    for views in (True, False):
+        col = (lambda c, w=1: rows[:, c] if w == 1 else rows[:, c:c + w]) if views else \
+            (lambda c, w=1: np.array(rows[:, c] if w == 1 else rows[:, c:c + w]))
+        s = M.FlightSeries(t_s=np.arange(n) * 0.01, pos_m=col(1, 3), ref_pos_m=col(18, 3), euler_rad=col(11, 3),
+                           att_sp_rad=col(28, 3), ref_yaw_rad=col(27), heading_rad=rng.uniform(-4.0, 4.0, n),
+                           u=col(37, 4), rotor_radps=col(41, 4), wind_mps=col(31, 3),
+                           on_ground=np.zeros(n, bool), in_mission=np.ones(n, bool), stage=["cruise"] * n)
+        idx = np.arange(5, n - 7)
+        got = M._window(s, idx, M._selector(idx))  # (one run: the compiled pass)
+        gap = np.concatenate([idx[:10], idx[11:]])  # (not one run: numpy)
+        want = M._window(s, idx, idx)
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(got, want, strict=True))
+        assert len(M._window(s, gap, M._selector(gap))[3]) == len(gap)

@@ -96,9 +96,13 @@ def _row_norms(a: np.ndarray) -> np.ndarray:
 
 def _stats(d: np.ndarray) -> dict:
     """mean |d|, max |d| and rms per axis, and the rms of the 3-D norm, of an (N, 3) series."""
-    if len(d) == 0:
+    return _stats_t(np.ascontiguousarray(d.T))  # (3, N): each axis reduced along contiguous memory
+
+
+def _stats_t(t: np.ndarray) -> dict:
+    """_stats of a (3, N) series, each axis a contiguous row."""
+    if t.shape[1] == 0:
         return {"mean_abs": [None] * 3, "max_abs": [None] * 3, "rms": [None] * 3, "rms_3d": None}
-    t = np.ascontiguousarray(d.T)  # (3, N): each axis reduced along contiguous memory
     a = np.abs(t)
     sq = t * t
     return {"mean_abs": a.mean(axis=1).tolist(), "max_abs": a.max(axis=1).tolist(),
@@ -171,19 +175,24 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
     return None
 
 
-def compute_metrics(s: FlightSeries, meta: dict) -> dict:
-    """The metrics dict of contracts.md for the series `s` and the run's identity in `meta`."""
-    idx = np.nonzero(s.in_mission)[0]
-    sel = _selector(idx)
+def _window(s: FlightSeries, idx: np.ndarray, sel) -> tuple:
+    """The window's per-sample arrays: the deviation d (3, N) (the reference height at least 0: the final
+    descent's reference goes on below the ground until contact, the plan ends on the ground), the path deviation
+    (3, N), the attitude deviation (3, N), the 3-D deviation (N), |u| (N, 4), u1 (N). A window of one run of
+    samples: in one compiled pass (metrics_compiled.window_arrays, the same numbers); else with numpy."""
+    n = len(idx)
+    if isinstance(sel, slice):
+        from autopilot.mission.metrics_compiled import window_arrays
+
+        return window_arrays(s.pos_m, s.ref_pos_m, s.heading_rad, s.euler_rad, s.att_sp_rad, s.ref_yaw_rad, s.u,
+                             sel.start, sel.stop)
     ref = np.array(s.ref_pos_m[sel])
-    # the final descent's reference goes on below the ground until contact; the plan ends on the ground
     np.maximum(ref[:, 2], 0.0, out=ref[:, 2])
     d = s.pos_m[sel] - ref
     chi = s.heading_rad[sel]
     c, sn = np.cos(chi), np.sin(chi)
-    # the path and attitude deviations built axis by axis as (3, N) rows (what _stats reduces along)
-    path, att = np.empty((3, len(idx))), np.empty((3, len(idx)))
-    if len(idx):
+    path, att = np.empty((3, n)), np.empty((3, n))  # (3, N) rows: what _stats_t reduces along
+    if n:
         path[0] = c * d[:, 0] + sn * d[:, 1]
         path[1] = -sn * d[:, 0] + c * d[:, 1]
         path[2] = d[:, 2]
@@ -191,7 +200,16 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         att[0] = e[:, 0] - sp[:, 0]
         att[1] = e[:, 1] - sp[:, 1]
         att[2] = _wrap(e[:, 2] - s.ref_yaw_rad[sel])
-    dev3 = _row_norms(d) if len(idx) else np.zeros(0)
+    dev3 = _row_norms(d) if n else np.zeros(0)
+    u_abs = np.abs(s.u[sel]) if n else np.zeros((0, 4))
+    return np.ascontiguousarray(d.T), path, att, dev3, u_abs, np.ascontiguousarray(s.u[sel, 0])
+
+
+def compute_metrics(s: FlightSeries, meta: dict) -> dict:
+    """The metrics dict of contracts.md for the series `s` and the run's identity in `meta`."""
+    idx = np.nonzero(s.in_mission)[0]
+    sel = _selector(idx)
+    d, path, att, dev3, u_abs, u1 = _window(s, idx, sel)
     airborne = ~s.on_ground
     # (the rates of the airborne samples, a view when they are one run; a positive factor keeps their order, so
     # the rpm's min and max are the factor times the rates')
@@ -200,12 +218,12 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
     seg_list = segments(s, idx)
     for k, (name, a, b) in enumerate(seg_list):
         t_end = float(s.t_s[seg_list[k + 1][1]]) if k + 1 < len(seg_list) else float(s.t_s[b - 1])
-        if isinstance(sel, slice):  # (the window one run: the segment's rows of d, the same differences)
-            dd = d[a - sel.start:b - sel.start]
+        if isinstance(sel, slice):  # (the window one run: the segment's columns of d, the same differences)
+            dd = np.ascontiguousarray(d[:, a - sel.start:b - sel.start])
         else:
-            dd = s.pos_m[a:b] - np.column_stack([s.ref_pos_m[a:b, :2], np.maximum(s.ref_pos_m[a:b, 2], 0.0)])
-        segs.append({"name": name, "t_start": float(s.t_s[a]), "t_end": t_end, "deviation_m": _stats(dd)})
-    u_abs = np.abs(s.u[sel]) if len(idx) else np.zeros((0, 4))
+            dd = np.ascontiguousarray((s.pos_m[a:b] - np.column_stack([s.ref_pos_m[a:b, :2],
+                                                                       np.maximum(s.ref_pos_m[a:b, 2], 0.0)])).T)
+        segs.append({"name": name, "t_start": float(s.t_s[a]), "t_end": t_end, "deviation_m": _stats_t(dd)})
     last = len(s.t_s) - 1
     landed = bool(len(s.t_s) and s.on_ground[last] and airborne.any())
     if len(s.t_s):
@@ -216,7 +234,7 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         final_err = None
     wall = meta.get("wall_time_s")
     sim_t = float(s.t_s[last]) if len(s.t_s) else 0.0
-    stats = _stats(d)
+    stats = _stats_t(d)
     return {
         "mission": meta.get("mission"), "wind": meta.get("wind"), "controller": meta.get("controller"),
         "seed": meta.get("seed"),
@@ -226,7 +244,7 @@ def compute_metrics(s: FlightSeries, meta: dict) -> dict:
         "path_deviation_m": _abs_stats(path),
         "attitude_deviation_rad": _abs_stats(att),
         "u_mean_abs": [float(x) for x in u_abs.mean(axis=0)] if len(idx) else [None] * 4,
-        "u1_mean_n": float(np.ascontiguousarray(s.u[sel, 0]).mean()) if len(idx) else None,
+        "u1_mean_n": float(u1.mean()) if len(idx) else None,
         "rotor_rpm": {"min": float(r_air.min() * RPM_PER_RADPS) if r_air.size else None,
                       "max": float(r_air.max() * RPM_PER_RADPS) if r_air.size else None},
         "segments": segs,
