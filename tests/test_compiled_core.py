@@ -108,7 +108,8 @@ def test_position_dependent_wind_keeps_the_reference_loop():
 
 def test_compiled_angle_wrap_is_pythons_modulo():
     """wrap_pi's shortcut (no library fmod when a + pi already lies in [0, 2 pi)) returns Python's
-    `(a + pi) % (2 pi) - pi` bit for bit, at the edges and signed zeros included (controller and MPC copies)."""
+    `(a + pi) % (2 pi) - pi` bit for bit, at the edges and signed zeros included (the controller's, which the
+    MPC kernels import)."""
     import math
 
     from autopilot.control import compiled as C

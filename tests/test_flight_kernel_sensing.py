@@ -25,6 +25,7 @@ import pytest
 
 from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation import ekf_core as core
+from autopilot.estimation import ekf_core_compiled as ECC
 from autopilot.estimation.measurements import BaroSample, GpsSample, ImuSample, MagSample, RawSensors
 from autopilot.mission.qgc import load_mission
 from autopilot.params import ParamStore
@@ -157,7 +158,7 @@ def test_geodetic_to_enu_equals_pymap3d():
 def test_remainder_equals_math_remainder():
     rng = np.random.default_rng(3)
     for x in [*rng.uniform(-30.0, 30.0, 20000).tolist(), *(k * math.pi for k in range(-9, 10)), 0.0, -0.0]:
-        r = EC.remainder(x, 2.0 * math.pi)
+        r = ECC.remainder(x, 2.0 * math.pi)
         assert r == math.remainder(x, 2.0 * math.pi) and math.copysign(1.0, r) == math.copysign(1.0, math.remainder(
             x, 2.0 * math.pi))
 
@@ -177,7 +178,7 @@ def test_covariance_prediction_is_f_p_ft_and_the_compiled_one_equals_it():
         T = float(rng.uniform(0.009, 0.02))
         q = rng.uniform(1e-4, 0.5, 4).tolist()
         core.predict_covariance(x, pa, f, T, *q)
-        EC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q, ew)
+        ECC.predict_covariance(x, pb, f[0], f[1], f[2], T, *q, ew)
         assert np.array_equal(pa, pb)
         F = np.eye(15)
         F[0:3, 3:6] += np.eye(3) * T

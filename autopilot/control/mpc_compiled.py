@@ -43,8 +43,10 @@ import numpy as np
 from numba import njit
 
 from autopilot.compiled_cache import track
+from autopilot.control import compiled as _compiled
 from autopilot.control import mpc_status as _mpc_status
 from autopilot.control import qp_dual as _qp_dual
+from autopilot.control.compiled import wrap_pi
 from autopilot.control.mpc_status import (  # noqa: F401 (the codes, re-exported: mpc.py, the kernels, tests)
     FAILED_INFEASIBLE,
     FAILED_MAX_ITER,
@@ -171,14 +173,6 @@ def observer_update(mem, cfg, qw, qx, qy, qz, fx, fy, fz, u1_n: float, dt_s: flo
 
 
 # ---------------------------------------------------------------- mpc.py: state and theta
-@njit(cache=True)
-def wrap_pi(a: float) -> float:
-    b = a + math.pi
-    if 0.0 <= b < 2.0 * math.pi:  # (then b % 2 pi is b itself, exactly: no library call)
-        return b - math.pi
-    return b % (2.0 * math.pi) - math.pi
-
-
 @njit(cache=True)
 def _clip(da: float, k: float) -> float:
     """The jerk estimate's clip, as mpc.py's min(JERK_MAX, max(-JERK_MAX, da * k))."""
@@ -400,4 +394,4 @@ class CompiledUpperLevel:
 
 
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
-track(globals(), _mpc_status, _qp_dual)
+track(globals(), _mpc_status, _qp_dual, _compiled)

@@ -31,14 +31,11 @@ from numba import njit
 from autopilot.compiled_cache import track
 from autopilot.estimation import ekf as E
 from autopilot.estimation import ekf_core_compiled as _core_compiled
-from autopilot.estimation.ekf_core_compiled import (  # noqa: F401 (tests and callers reach them here)
-    _exp_half,
+from autopilot.estimation.ekf_core_compiled import (
     fuse_direct,
     heading_innovation,
-    inject,
     predict_covariance,
     propagate_nominal,
-    remainder,
 )
 from autopilot.estimation.measurements import GpsSample, ImuSample
 from autopilot.types import SensorReading

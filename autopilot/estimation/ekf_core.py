@@ -50,8 +50,8 @@ def exp_half(hx: float, hy: float, hz: float) -> tuple[float, float, float, floa
     """The unit quaternion exp(h) = (cos |h|, h sin|h| / |h|) of a half rotation vector h. Below SMALL_H2 in
     |h|^2 from the Taylor series of cos and sin(h)/h in h^2, three terms each (Horner): the first term left out
     is below h^8 / 8! < 3e-21, far under a double's rounding at 1, so the result is as exact as the library's
-    sin and cos, without a square root, sine or cosine at every IMU step (the compiled twin,
-    ekf_compiled._exp_half, evaluates the same expression)."""
+    sin and cos, without a square root, sine or cosine at every IMU step (the compiled EKF compiles this very
+    function: ekf_core_compiled)."""
     h2 = hx * hx + hy * hy + hz * hz
     if h2 < SMALL_H2:
         c = 1.0 - h2 * (C2 - h2 * (C4 - h2 * C6))
@@ -62,28 +62,48 @@ def exp_half(hx: float, hy: float, hz: float) -> tuple[float, float, float, floa
     return math.cos(ang), hx * s, hy * s, hz * s
 
 
-def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
-                      dt: float, g: float) -> tuple[float, float, float]:
-    """One strapdown step in place; returns the bias-corrected specific force in the world frame."""
-    px, py, pz, vx0, vy0, vz0, qw, qx, qy, qz, bgx, bgy, bgz, bax, bay, baz = x.tolist()
-    wx, wy, wz = gx - bgx, gy - bgy, gz - bgz
-    fx, fy, fz = ax - bax, ay - bay, az - baz
-    # rotate the specific force with the attitude at the start of the step
+def strapdown(qw: float, qx: float, qy: float, qz: float, vx0: float, vy0: float, vz0: float, fx: float,
+              fy: float, fz: float, dw: float, dx: float, dy: float, dz: float, dt: float, g: float) -> tuple:
+    """The strapdown step's arithmetic on scalars: the bias-corrected specific force f rotated with the attitude
+    q at the start of the step (world frame), the velocity after dt, the attitude q (x) d normalised (d =
+    exp_half(w dt / 2)). Returns (awx, awy, awz, vx1, vy1, vz1, nw, nx, ny, nz). Plain floats only, so that
+    the compiled EKF compiles this very function (ekf_core_compiled)."""
     awx = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
     awy = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
     awz = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
     vx1 = vx0 + awx * dt
     vy1 = vy0 + awy * dt
     vz1 = vz0 + (awz - g) * dt
-    # q <- q (x) exp(w dt / 2)
-    dw, dx_, dy_, dz_ = exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
-    nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
-    nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
-    ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
-    nz = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw
+    nw = qw * dw - qx * dx - qy * dy - qz * dz
+    nx = qw * dx + qx * dw + qy * dz - qz * dy
+    ny = qw * dy - qx * dz + qy * dw + qz * dx
+    nz = qw * dz + qx * dy - qy * dx + qz * dw
     n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    return awx, awy, awz, vx1, vy1, vz1, nw * n, nx * n, ny * n, nz * n
+
+
+def rotate_left(dw: float, ex: float, ey: float, ez: float, qw: float, qx: float, qy: float,
+                qz: float) -> tuple[float, float, float, float]:
+    """d (x) q normalised, on scalars (inject's attitude update; compiled as it is, like `strapdown`)."""
+    nw = dw * qw - ex * qx - ey * qy - ez * qz
+    nx = dw * qx + ex * qw + ey * qz - ez * qy
+    ny = dw * qy - ex * qz + ey * qw + ez * qx
+    nz = dw * qz + ex * qy - ey * qx + ez * qw
+    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    return nw * n, nx * n, ny * n, nz * n
+
+
+def propagate_nominal(x: np.ndarray, gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
+                      dt: float, g: float) -> tuple[float, float, float]:
+    """One strapdown step in place; returns the bias-corrected specific force in the world frame."""
+    px, py, pz, vx0, vy0, vz0, qw, qx, qy, qz, bgx, bgy, bgz, bax, bay, baz = x.tolist()
+    wx, wy, wz = gx - bgx, gy - bgy, gz - bgz
+    # q <- q (x) exp(w dt / 2), the specific force rotated with the attitude at the start of the step
+    dw, dx_, dy_, dz_ = exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
+    awx, awy, awz, vx1, vy1, vz1, nw, nx, ny, nz = strapdown(qw, qx, qy, qz, vx0, vy0, vz0, ax - bax, ay - bay,
+                                                             az - baz, dw, dx_, dy_, dz_, dt, g)
     x[0:10] = (px + 0.5 * (vx0 + vx1) * dt, py + 0.5 * (vy0 + vy1) * dt, pz + 0.5 * (vz0 + vz1) * dt,
-               vx1, vy1, vz1, nw * n, nx * n, ny * n, nz * n)
+               vx1, vy1, vz1, nw, nx, ny, nz)
     return awx, awy, awz
 
 
@@ -116,6 +136,12 @@ def predict_covariance(x: np.ndarray, P: np.ndarray, f_world: np.ndarray, T: flo
         + A[2, 2] * FP[:, 14]
     out[:, 6:9] = FP[:, 6:9] + A[:, 0] * FP[:, 9:10] + A[:, 1] * FP[:, 10:11] + A[:, 2] * FP[:, 11:12]
     P[:, :] = out
+    add_process_noise(P, T, q_acc, q_gyr, q_bg, q_ba)
+
+
+def add_process_noise(P: np.ndarray, T: float, q_acc: float, q_gyr: float, q_bg: float, q_ba: float) -> None:
+    """P += Q over T seconds: the noise densities on the velocity, attitude and bias diagonals (element by
+    element, so that the compiled EKF compiles this very function)."""
     qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
     qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
     for i in range(3):
@@ -130,13 +156,7 @@ def inject(x: np.ndarray, dx: np.ndarray) -> None:
     x[0:6] += dx[0:6]
     x[10:16] += dx[9:15]
     dw, ex, ey, ez = exp_half(0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8])
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    nw = dw * qw - ex * qx - ey * qy - ez * qz
-    nx = dw * qx + ex * qw + ey * qz - ez * qy
-    ny = dw * qy - ex * qz + ey * qw + ez * qx
-    nz = dw * qz + ex * qy - ey * qx + ez * qw
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+    x[6], x[7], x[8], x[9] = rotate_left(dw, ex, ey, ez, x[6], x[7], x[8], x[9])
 
 
 def fuse_direct(x: np.ndarray, P: np.ndarray, i: int, innov: float, r_var: float, gate: float) -> float:

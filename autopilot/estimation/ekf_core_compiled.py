@@ -15,45 +15,25 @@ from numba import njit
 from autopilot.compiled_cache import track
 from autopilot.estimation import ekf_core as core
 
-
-@njit(cache=True)
-def _exp_half(hx, hy, hz):
-    """ekf_core.exp_half: the unit quaternion exp((hx, hy, hz)) of a half rotation vector (the series below
-    SMALL_H2, the same expression)."""
-    h2 = hx * hx + hy * hy + hz * hz
-    if h2 < core.SMALL_H2:
-        c = 1.0 - h2 * (core.C2 - h2 * (core.C4 - h2 * core.C6))
-        s = 1.0 - h2 * (core.S2 - h2 * (core.S4 - h2 * core.S6))
-        return c, hx * s, hy * s, hz * s
-    ang = math.sqrt(h2)
-    s = math.sin(ang) / ang
-    return math.cos(ang), hx * s, hy * s, hz * s
+# ekf_core's scalar pieces compiled as they are (one source: the reference's own functions)
+_exp_half = njit(cache=True)(core.exp_half)
+_strapdown = njit(cache=True, inline="always")(core.strapdown)
+_rotate_left = njit(cache=True, inline="always")(core.rotate_left)
+_add_process_noise = njit(cache=True, inline="always")(core.add_process_noise)
 
 
 @njit(cache=True, inline="always")
 def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
-    """ekf_core.propagate_nominal."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    """ekf_core.propagate_nominal on the array in place."""
     vx0, vy0, vz0 = x[3], x[4], x[5]
-    wx, wy, wz = gx - x[10], gy - x[11], gz - x[12]
-    fx, fy, fz = ax - x[13], ay - x[14], az - x[15]
-    awx = (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy + 2 * (qx * qz + qw * qy) * fz
-    awy = 2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy + 2 * (qy * qz - qw * qx) * fz
-    awz = 2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy + (1 - 2 * (qx * qx + qy * qy)) * fz
-    vx1 = vx0 + awx * dt
-    vy1 = vy0 + awy * dt
-    vz1 = vz0 + (awz - g) * dt
-    dw, dx_, dy_, dz_ = _exp_half(0.5 * wx * dt, 0.5 * wy * dt, 0.5 * wz * dt)
-    nw = qw * dw - qx * dx_ - qy * dy_ - qz * dz_
-    nx = qw * dx_ + qx * dw + qy * dz_ - qz * dy_
-    ny = qw * dy_ - qx * dz_ + qy * dw + qz * dx_
-    nz = qw * dz_ + qx * dy_ - qy * dx_ + qz * dw
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    dw, dx_, dy_, dz_ = _exp_half(0.5 * (gx - x[10]) * dt, 0.5 * (gy - x[11]) * dt, 0.5 * (gz - x[12]) * dt)
+    awx, awy, awz, vx1, vy1, vz1, nw, nx, ny, nz = _strapdown(x[6], x[7], x[8], x[9], vx0, vy0, vz0, ax - x[13],
+                                                              ay - x[14], az - x[15], dw, dx_, dy_, dz_, dt, g)
     x[0] = x[0] + 0.5 * (vx0 + vx1) * dt
     x[1] = x[1] + 0.5 * (vy0 + vy1) * dt
     x[2] = x[2] + 0.5 * (vz0 + vz1) * dt
     x[3], x[4], x[5] = vx1, vy1, vz1
-    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+    x[6], x[7], x[8], x[9] = nw, nx, ny, nz
     return awx, awy, awz
 
 
@@ -91,13 +71,7 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
         P[r, 8] = FP[r, 8] + a20 * FP[r, 9] + a21 * FP[r, 10] + a22 * FP[r, 11]
         for i in range(9, n):
             P[r, i] = FP[r, i]
-    qa, qg = q_acc * q_acc * T, q_gyr * q_gyr * T
-    qbg, qba = q_bg * q_bg * T, q_ba * q_ba * T
-    for i in range(3):
-        P[3 + i, 3 + i] += qa
-        P[6 + i, 6 + i] += qg
-        P[9 + i, 9 + i] += qbg
-        P[12 + i, 12 + i] += qba
+    _add_process_noise(P, T, q_acc, q_gyr, q_bg, q_ba)
 
 
 @njit(cache=True)
@@ -108,13 +82,7 @@ def inject(x, dx):
     for i in range(6):
         x[10 + i] += dx[9 + i]
     dw, ex, ey, ez = _exp_half(0.5 * dx[6], 0.5 * dx[7], 0.5 * dx[8])
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    nw = dw * qw - ex * qx - ey * qy - ez * qz
-    nx = dw * qx + ex * qw + ey * qz - ez * qy
-    ny = dw * qy - ex * qz + ey * qw + ez * qx
-    nz = dw * qz + ex * qy - ey * qx + ez * qw
-    n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-    x[6], x[7], x[8], x[9] = nw * n, nx * n, ny * n, nz * n
+    x[6], x[7], x[8], x[9] = _rotate_left(dw, ex, ey, ez, x[6], x[7], x[8], x[9])
 
 
 @njit(cache=True)
