@@ -192,6 +192,38 @@ def test_covariance_prediction_is_f_p_ft_and_the_compiled_one_equals_it():
         np.testing.assert_allclose(pa, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
 
 
+def test_scalar_fusion_is_the_kalman_update_and_keeps_the_covariance_exactly_symmetric():
+    """ekf_core.fuse_direct against the textbook update (P - P[:, i] P[i, :] / s, x + K innov, to rounding); both
+    it and the compiled one (the same bits) leave P exactly symmetric, and so does predict_covariance, so the
+    filter needs no symmetrising pass; a gated-out innovation leaves the state alone."""
+    rng = np.random.default_rng(9)
+    ew = EC.workspace()
+    for _ in range(300):
+        a = rng.standard_normal((15, 15))
+        pa = a @ a.T + np.eye(15)
+        pa[np.tril_indices(15, -1)] = pa.T[np.tril_indices(15, -1)]  # exactly symmetric to start
+        pb, p0 = pa.copy(), pa.copy()
+        xa, _ = core.new_state()
+        xb = xa.copy()
+        i, innov, r_var = int(rng.integers(15)), float(rng.normal(0.0, 0.1)), float(rng.uniform(0.01, 1.0))
+        ra = core.fuse_direct(xa, pa, i, innov, r_var, 1e9)
+        rb = ECC.fuse_direct(xb, pb, i, innov, r_var, 1e9, ew[1])
+        assert ra == rb and np.array_equal(pa, pb) and np.array_equal(xa, xb)
+        assert np.array_equal(pa, pa.T)
+        s = p0[i, i] + r_var
+        np.testing.assert_allclose(pa, p0 - np.outer(p0[:, i], p0[i, :]) / s, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(xa[0:6], p0[0:6, i] / s * innov, rtol=1e-12, atol=1e-15)
+        f = rng.standard_normal(3)
+        core.predict_covariance(xa, pa, f, 0.01, 0.3, 0.01, 1e-3, 1e-3)
+        ECC.predict_covariance(xb, pb, f[0], f[1], f[2], 0.01, 0.3, 0.01, 1e-3, 1e-3, ew)
+        assert np.array_equal(pa, pb) and np.array_equal(pa, pa.T)
+    x, P = core.new_state()
+    P[:, :] = np.eye(15)
+    before = (x.copy(), P.copy())
+    assert core.fuse_direct(x, P, 2, 10.0, 0.01, 3.0) > 1.0  # 10 m against sigma ~1 m at a 3-sigma gate
+    assert np.array_equal(x, before[0]) and np.array_equal(P, before[1])
+
+
 def _ready_estimator():
     sim = Simulation(SimConfig(sensors="realistic", seed=4))
     wait_estimator_ready(sim)
@@ -318,6 +350,7 @@ def _assert_same_flight(a, b):
     assert (sa.touchdown_t, sa.t_s, sa.events) == (sb.touchdown_t, sb.t_s, sb.events)
     ea, eb = sa.estimator, sb.estimator
     assert np.array_equal(ea.x, eb.x) and np.array_equal(ea.P, eb.P) and np.array_equal(ea._hist, eb._hist)
+    assert np.array_equal(ea.P, ea.P.T)  # a whole flight's predictions, fusions and resets keep it symmetric
     assert (ea.ratio, ea.innov, ea.rejected, ea.status()) == (eb.ratio, eb.innov, eb.rejected, eb.status())
     assert sa.sensors.last == sb.sensors.last and list(sa.sensors.gps.pending) == list(sb.sensors.gps.pending)
     assert sa.battery.state() == sb.battery.state()

@@ -17,7 +17,7 @@ Arrays (float64): ep (EP_N) parameters and constants, packed by `pack_params` wi
 expressions; es (ES_N) the estimator's scalar state (`pack_state` / `unpack_state`); x, P and the history are
 EkfEstimator's own arrays, updated in place; rd (the reading): pos 0-2, vel 3-5, quat 6-9, euler 10-12,
 omega 13-15, accel 16-18, on_ground 19, t 20. ew (`workspace()`): the covariance prediction's F P and
-fuse_direct's gain and row, so that a step allocates nothing.
+fuse_direct's column of P and correction, so that a step allocates nothing.
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ def nan_if_none(v: float | None) -> float:
 
 
 def workspace() -> np.ndarray:
-    """ew: [0] the covariance prediction's F P, [1] rows 0 and 1 fuse_direct's gain and the row it subtracts."""
+    """ew: [0] the covariance prediction's F P, [1] rows 0 and 1 fuse_direct's column of P and its correction."""
     return np.zeros((2, 15, 15))
 
 

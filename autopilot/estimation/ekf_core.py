@@ -23,6 +23,7 @@ import numpy as np
 
 N_X = 16
 N_DX = 15
+_LOWER = np.tril_indices(N_DX, -1)  # the strictly lower triangle's indices (predict_covariance's mirror)
 
 
 def new_state() -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +116,9 @@ def predict_covariance(x: np.ndarray, P: np.ndarray, f_world: np.ndarray, T: flo
     F = I + E with E's only entries: dp/dv = T I, dv/dtheta = -[f]x T (s_ij below), dv/db_a = dtheta/db_g = -R T
     (a_ij). F P and then (F P) F^T are written out on those entries, rows then columns, each sum left to right
     (about a tenth of the dense product's arithmetic); the compiled twin (ekf_compiled.predict_covariance)
-    writes the same sums in the same order, so the two agree bit for bit."""
+    writes the same sums in the same order, so the two agree bit for bit. The result's upper triangle is
+    mirrored into its lower one (as PX4's EKF2 computes the upper triangle and copies it): P leaves exactly
+    symmetric, which `fuse_direct` keeps without a symmetrising pass."""
     R = quat_to_rot(x)
     fx, fy, fz = f_world[0], f_world[1], f_world[2]
     s37, s38, s46, s48, s56, s57 = fz * T, -fy * T, -fz * T, fx * T, fy * T, -fx * T  # -[f]x T
@@ -135,6 +138,7 @@ def predict_covariance(x: np.ndarray, P: np.ndarray, f_world: np.ndarray, T: flo
     out[:, 5] = FP[:, 5] + s56 * FP[:, 6] + s57 * FP[:, 7] + A[2, 0] * FP[:, 12] + A[2, 1] * FP[:, 13] \
         + A[2, 2] * FP[:, 14]
     out[:, 6:9] = FP[:, 6:9] + A[:, 0] * FP[:, 9:10] + A[:, 1] * FP[:, 10:11] + A[:, 2] * FP[:, 11:12]
+    out[_LOWER] = out.T[_LOWER]  # the upper triangle mirrored (a copy: signed zeros too)
     P[:, :] = out
     add_process_noise(P, T, q_acc, q_gyr, q_bg, q_ba)
 
@@ -161,17 +165,19 @@ def inject(x: np.ndarray, dx: np.ndarray) -> None:
 
 def fuse_direct(x: np.ndarray, P: np.ndarray, i: int, innov: float, r_var: float, gate: float) -> float:
     """Scalar update of error-state element i with innovation `innov` (measurement minus prediction) and
-    measurement variance r_var. Returns the test ratio; fused only when it is <= 1 (else the state is left)."""
+    measurement variance r_var. Returns the test ratio; fused only when it is <= 1 (else the state is left).
+
+    P <- P - c c^T / s with c = P[:, i] (P symmetric: the gain k = c / s times P's row i), each entry as
+    (c_a c_b) (1 / s): the same product both sides of the diagonal, so a symmetric P stays exactly symmetric
+    and no symmetrising pass is needed (predict_covariance leaves P symmetric, every reset sets rows and
+    columns alike)."""
     s = P[i, i] + r_var
     ratio = innov * innov / (gate * gate * s)
     if ratio > 1.0:
         return ratio
-    k = P[:, i] / s
-    row = P[i, :].copy()
-    P -= np.outer(k, row)
-    # keep P symmetric and its diagonal positive
-    P[:, :] = 0.5 * (P + P.T)
-    inject(x, k * innov)
+    c = P[:, i].copy()
+    P -= np.outer(c, c) * (1.0 / s)
+    inject(x, (c / s) * innov)
     return ratio
 
 

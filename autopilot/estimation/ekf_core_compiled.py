@@ -40,7 +40,8 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
 @njit(cache=True)
 def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
     """ekf_core.predict_covariance: P <- F P F^T + Q on F's few entries, the same sums in the same order; F P in
-    the workspace (no allocation)."""
+    the workspace (no allocation). Of (F P) F^T only rows 0-8 are computed (rows 9-14 lie below the diagonal
+    where it changes, and the mirror of the upper triangle overwrites them, as in ekf_core)."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     # -R T, R as ekf_core.quat_to_rot
     a00, a01, a02 = -(1 - 2 * (qy * qy + qz * qz)) * T, -(2 * (qx * qy - qw * qz)) * T, -(2 * (qx * qz + qw * qy)) * T
@@ -60,7 +61,7 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
         FP[8, j] = P[8, j] + a20 * P[9, j] + a21 * P[10, j] + a22 * P[11, j]
         for i in range(9, n):
             FP[i, j] = P[i, j]
-    for r in range(n):
+    for r in range(9):
         for i in range(3):
             P[r, i] = FP[r, i] + T * FP[r, 3 + i]
         P[r, 3] = FP[r, 3] + s37 * FP[r, 7] + s38 * FP[r, 8] + a00 * FP[r, 12] + a01 * FP[r, 13] + a02 * FP[r, 14]
@@ -71,6 +72,9 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
         P[r, 8] = FP[r, 8] + a20 * FP[r, 9] + a21 * FP[r, 10] + a22 * FP[r, 11]
         for i in range(9, n):
             P[r, i] = FP[r, i]
+    for a in range(1, n):  # the upper triangle mirrored (rows 9-14 of F P are P's: their upper part stands)
+        for b in range(a):
+            P[a, b] = P[b, a]
     _add_process_noise(P, T, q_acc, q_gyr, q_bg, q_ba)
 
 
@@ -87,27 +91,23 @@ def inject(x, dx):
 
 @njit(cache=True)
 def fuse_direct(x, P, i, innov, r_var, gate, kr):
-    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: rows 0 and 1 the
-    gain and P's row i before the update (the workspace's, no allocation)."""
+    """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: row 0 P's column
+    i before the update, row 1 the correction (the workspace's, no allocation). One pass, row by row."""
     s = P[i, i] + r_var
     ratio = innov * innov / (gate * gate * s)
     if ratio > 1.0:
         return ratio
     n = P.shape[0]
     for a in range(n):
-        kr[0, a] = P[a, i] / s
-        kr[1, a] = P[i, a]
+        kr[0, a] = P[a, i]
+    inv = 1.0 / s
     for a in range(n):
+        ca = kr[0, a]
         for b in range(n):
-            P[a, b] -= kr[0, a] * kr[1, b]
-    for a in range(n):  # 0.5 (P + P^T): both halves get the same sum
-        for b in range(a, n):
-            v = 0.5 * (P[a, b] + P[b, a])
-            P[a, b] = v
-            P[b, a] = v
+            P[a, b] -= (ca * kr[0, b]) * inv
     for a in range(n):
-        kr[0, a] = kr[0, a] * innov
-    inject(x, kr[0])
+        kr[1, a] = (kr[0, a] / s) * innov
+    inject(x, kr[1])
     return ratio
 
 
