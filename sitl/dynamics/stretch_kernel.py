@@ -207,9 +207,6 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
         t = k * dt
         if k == next_ctrl:
             next_ctrl += ctrl_div
-            if t >= ck[0]:
-                reason = EXIT_ELEMENT
-                break
             if t >= ck[1] - 1e-9:
                 reason = EXIT_FAULT
                 break
@@ -231,6 +228,9 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
             else:
                 _read(s, a, clock, rd)
                 read_k = k
+            if t >= ck[0]:  # the element's end (after the reading: the reference's control takes the step on)
+                reason = EXIT_ELEMENT
+                break
             grounded = rd[19] != 0.0
             landed = ck[14] != 0.0
             # land detector (Autopilot._land_detect) and the navigator's touchdown timer: stop before either acts
