@@ -32,9 +32,9 @@ steps after it while the GPS checks run (ekf_compiled.phase; each fix and the al
 reference's). Each sensor's normals are drawn ahead to cover the stretch (`_Normals.rows`). A step at which
 the reference would decide (more normals needed than drawn ahead, a GPS ring full, a GPS fix failing the
 checks, a GPS timeout, a fusion timeout EKF2_NOAID_TOUT about to change a flag) is taken back (the sensing
-state saved before it) and the reference takes it whole; at a step that stops after the reading (a check that
-may act) the sensing stands and the reference takes the step on from its control with the kernel's reading
-(`Simulation.presensed`; the step is always the next one the loop takes). KernelSensing
+state saved before it) and the reference takes it whole; at a step that stops after the reading (the guidance
+element's end, a check that may act) the sensing stands and the reference takes the step on from its control
+with the kernel's reading (`Simulation.presensed`; the step is always the next one the loop takes). KernelSensing
 (sitl/dynamics/kernel_sensing.py) packs and unpacks the arrays: after a stretch the suite, its
 models and the estimator hold what the reference would have left (x, P and the history are the estimator's own
 arrays, updated in place); while neither steps in Python between two stretches (only the control of an MPC

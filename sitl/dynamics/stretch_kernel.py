@@ -189,9 +189,9 @@ def fly_stretch(k0, k_end, dt, ctrl_div, sample_div, ctrl_dt, integrator, s, a, 
     whether step k's sensing ran).
     sensing: the realistic sensors (sitl/sensors/compiled.py) and the EKF (autopilot/estimation/ekf_compiled.py)
     give the reading. A step they hand back (EXIT_SENSING, EXIT_NOISE) is taken back (_snapshot) for the
-    reference to take whole; at a step that stops after the reading (the solve record full, a check that may act)
-    the sensing stays done and the reference takes the step on from its control with that reading (but at k0,
-    where the stretch made no progress: taken back)."""
+    reference to take whole; at a step that stops after the reading (the element's end, the solve record full, a
+    check that may act) the sensing stays done and the reference takes the step on from its control with that
+    reading (but at k0, where the stretch made no progress: taken back)."""
     two = pp[C.P_TWO]
     k = k0
     ns = 0
