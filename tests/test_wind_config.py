@@ -118,6 +118,22 @@ def test_builtins_load_and_are_deterministic_per_seed(name):
     assert (np.abs(a).max() == 0.0) == (name == "none")
 
 
+@pytest.mark.parametrize("name", ["table3", "dryden-moderate"])
+def test_a_builtin_checked_once_builds_as_the_file_does_and_flights_share_nothing(name, tmp_path, monkeypatch):
+    """A built-in is checked once per process and built per seed: it gives the wind its own TOML file gives, and a
+    scenario built for another seed in between (as a campaign's next flight) changes nothing of it."""
+    from sitl.wind.config import builtin_text
+
+    path = write(tmp_path, monkeypatch, builtin_text(name))
+    a = load_wind(name, 5)
+    load_wind(name, 6).reset()
+    assert np.array_equal(run_mission(a), run_mission(load_wind(path, 5)))
+    b, c = load_wind(name, 7), load_wind(name, 7)
+    run_mission(b)
+    assert all(x is not y for x, y in zip(b.components, c.components, strict=True))
+    assert np.array_equal(run_mission(b), run_mission(c))
+
+
 def test_component_random_streams_are_independent(tmp_path, monkeypatch):
     comp = '[[component]]\nmodel = "dryden"\nintensity = "light"\n'
     w = load_wind(write(tmp_path, monkeypatch, comp + comp), 0)

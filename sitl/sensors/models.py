@@ -53,9 +53,15 @@ class _Normals:
         """The block in use (the compiled sensors read its rows, k on)."""
         return None if self.buf is None else self.buf[:BLOCK]
 
-    def _next(self) -> None:
+    def _next(self, fill=None) -> None:
         buf = self.buf
-        self.buf = buf[BLOCK:] if buf is not None and len(buf) > BLOCK else self.rng.standard_normal((BLOCK, self.n))
+        if buf is not None and len(buf) > BLOCK:
+            self.buf = buf[BLOCK:]
+        elif fill is None:
+            self.buf = self.rng.standard_normal((BLOCK, self.n))
+        else:  # (the same numbers: fill is numpy's ziggurat, compiled)
+            self.buf = np.empty((BLOCK, self.n))
+            fill(self.rng, self.buf)
         self.block = None
         self._singles = 0
         self.k = 0
@@ -81,7 +87,7 @@ class _Normals:
         (sitl/sensors/compiled.py `fill_normals`: numba's port of numpy's ziggurat over the same bit generator,
         the same numbers at about half the cost)."""
         if self.k >= BLOCK:
-            self._next()
+            self._next(fill)
         buf = self.buf
         have = len(buf)
         if have - self.k < need:

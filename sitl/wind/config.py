@@ -269,8 +269,9 @@ def _window_key(key: str, v: Any) -> Any:
     return _nonneg(key, v)
 
 
-def build_component(table: Any, index: int, seed: int) -> Component:
-    """One [[component]] table -> Component; raises _Bad with a short reason."""
+def parse_component(table: Any) -> tuple[Callable, dict, Window]:
+    """One [[component]] table checked -> (builder, checked parameters, window); raises _Bad with a short
+    reason. What a seed does not change: a campaign checks a scenario once and builds it per flight."""
     if not isinstance(table, dict):
         raise _Bad("must be a table ([[component]])")
     if "model" not in table:
@@ -294,12 +295,23 @@ def build_component(table: Any, index: int, seed: int) -> Component:
         window = Window.parse(win.get("window"), win.get("start_s"), win.get("end_s"))
     except ValueError as e:
         raise _Bad(str(e)) from None
-    return builder(params, window, lambda: np.random.default_rng([seed, index]))
+    return builder, params, window
 
 
-def scenario_from_dict(data: Any, seed: int, label: str, default_name: str = "wind") -> Scenario:
-    """A parsed scenario document -> Scenario. ``label`` names the source in error messages."""
-    seed = _check_seed(seed)
+def build_component(table: Any, index: int, seed: int) -> Component:
+    """One [[component]] table -> Component; raises _Bad with a short reason."""
+    builder, params, window = parse_component(table)
+    return _built(builder, params, window, index, seed)
+
+
+def _built(builder: Callable, params: dict, window: Window, index: int, seed: int) -> Component:
+    # (the checked values are immutable: numbers, tuples, strings; the dict itself is the component's own)
+    return builder(dict(params), window, lambda: np.random.default_rng([seed, index]))
+
+
+def parse_scenario(data: Any, label: str, default_name: str = "wind") -> tuple[str, list]:
+    """A parsed scenario document checked -> (name, [(builder, parameters, window), ...]); raises
+    WindConfigError naming ``label`` and the component."""
     if not isinstance(data, dict):
         raise WindConfigError(f"{label}: not a TOML table")
     for key in data:
@@ -313,13 +325,32 @@ def scenario_from_dict(data: Any, seed: int, label: str, default_name: str = "wi
     tables = data.get("component", [])
     if not isinstance(tables, list):
         raise WindConfigError(f"{label}: 'component' must be an array of tables ([[component]])")
-    comps = []
+    parts = []
     for i, table in enumerate(tables):
         try:
-            comps.append(build_component(table, i, seed))
+            parts.append(parse_component(table))
+        except _Bad as e:
+            raise WindConfigError(f"{label}: component {i + 1}: {e}") from None
+    return name, parts
+
+
+def build_scenario(parsed: tuple[str, list], seed: int, label: str) -> Scenario:
+    """parse_scenario's result -> the Scenario of one seed (each component's generator from (seed, index))."""
+    seed = _check_seed(seed)
+    name, parts = parsed
+    comps = []
+    for i, (builder, params, window) in enumerate(parts):
+        try:
+            comps.append(_built(builder, params, window, i, seed))
         except _Bad as e:
             raise WindConfigError(f"{label}: component {i + 1}: {e}") from None
     return Scenario(name, comps, seed=seed, source=label)
+
+
+def scenario_from_dict(data: Any, seed: int, label: str, default_name: str = "wind") -> Scenario:
+    """A parsed scenario document -> Scenario. ``label`` names the source in error messages."""
+    _check_seed(seed)
+    return build_scenario(parse_scenario(data, label, default_name), seed, label)
 
 
 def parse_toml_text(text: str, label: str) -> dict:
@@ -341,6 +372,12 @@ def _builtin_data(name: str) -> dict:
     return parse_toml_text(builtin_text(name), name)
 
 
+@functools.cache
+def _builtin_parsed(name: str) -> tuple[str, list]:
+    """A built-in scenario checked once per process (parse_scenario): a flight only builds it for its seed."""
+    return parse_scenario(copy.deepcopy(_builtin_data(name)), name, default_name=name)
+
+
 def load_wind(spec: str, seed: int) -> Scenario:
     """A wind model from a built-in scenario name (BUILTIN_SCENARIOS) or a path to a scenario .toml file.
 
@@ -349,7 +386,8 @@ def load_wind(spec: str, seed: int) -> Scenario:
     """
     spec = str(spec)
     if spec in BUILTIN_SCENARIOS:
-        return scenario_from_dict(copy.deepcopy(_builtin_data(spec)), seed, spec, default_name=spec)
+        _check_seed(seed)
+        return build_scenario(_builtin_parsed(spec), seed, spec)
     path = Path(spec)
     if not path.is_file():
         raise WindConfigError(f"{spec}: no such built-in scenario or file (built-ins: "

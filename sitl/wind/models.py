@@ -302,7 +302,7 @@ class RandomSinusoid(Component):
     position_free = True
 
     __slots__ = ("mean", "amp_mean", "amp_sigma", "interval", "freq", "clip", "_rng", "_seed_rng",
-                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_cur", "_bounds")
+                 "_starts", "_amps", "_raw", "_signs", "_omegas", "_i", "_cur", "_bounds", "_sigma", "_amp0")
 
     BLOCK = 256
 
@@ -319,6 +319,7 @@ class RandomSinusoid(Component):
         self.clip = None if clip_mps is None else tuple((float(lo), float(hi)) for lo, hi in clip_mps)
         clip = self.clip or ((0.0, 0.0),) * 3
         self._bounds = (np.array(self.mean), np.array([c[0] for c in clip]), np.array([c[1] for c in clip]))
+        self._sigma, self._amp0 = np.array(self.amp_sigma), np.array(self.amp_mean)
         self._seed_rng = rng
         self.reset()
 
@@ -337,28 +338,25 @@ class RandomSinusoid(Component):
 
     def _extend(self) -> None:
         """BLOCK more intervals (eq. 7-9): lengths, amplitudes, signs and whole numbers of half-waves, drawn in
-        blocks from the flight's generator. Array arithmetic, element for element the scalar recipe:
-        n_k = ceil(2 L_k f_lo), ..., floor(2 L_k f_hi) (the nearest when none fits), picked uniformly;
-        Omega_k = pi n_k / L_k; the starts the running sum of the lengths (tests/test_wind_random.py holds it
-        to the scalar loop bit for bit)."""
+        blocks from the flight's generator (lengths, the amplitudes' normals, the picks, the signs' coins, in
+        that order). n_k = ceil(2 L_k f_lo), ..., floor(2 L_k f_hi) (the nearest when none fits), picked
+        uniformly; Omega_k = pi n_k / L_k; the starts the running sum of the lengths (the arithmetic compiled:
+        series_compiled.schedule_block; tests/test_wind_random.py holds it to the scalar recipe bit for bit)."""
+        from sitl.wind.series_compiled import schedule_block
+
         n = self.BLOCK
         rng = self._rng
         lengths = rng.uniform(self.interval[0], self.interval[1], n)
-        amps = rng.normal(0.0, 1.0, (n, 3)) * np.array(self.amp_sigma) + np.array(self.amp_mean)
+        z = rng.standard_normal((n, 3))  # (rng.normal(0, 1): the same draws, the same numbers)
         pick = rng.uniform(0.0, 1.0, n)
-        signs = np.where(rng.uniform(0.0, 1.0, n) < 0.5, -1.0, 1.0)
-        lo = np.maximum(1.0, np.ceil(2.0 * lengths * self.freq[0] - 1e-9))
-        hi = np.floor(2.0 * lengths * self.freq[1] + 1e-9)
-        none = hi < lo  # no whole number of half-waves fits the frequency range: take the nearest
-        near = np.maximum(1.0, np.round(2.0 * lengths * self.freq[1]))
-        lo, hi = np.where(none, near, lo), np.where(none, near, hi)
-        half_waves = lo + np.minimum(np.trunc(pick * (hi - lo + 1.0)), hi - lo)
-        starts = np.add.accumulate(np.concatenate((self._starts[-1:], lengths)))  # sequential, as t += L
-        self._starts = np.concatenate((self._starts, starts[1:]))
-        self._omegas = np.concatenate((self._omegas, math.pi * half_waves / lengths))
-        self._raw = np.concatenate((self._raw, amps))
+        coin = rng.uniform(0.0, 1.0, n)
+        starts, omegas, raw, signs, amps = schedule_block(lengths, z, pick, coin, self.freq[0], self.freq[1],
+                                                          self._sigma, self._amp0, float(self._starts[-1]))
+        self._starts = np.concatenate((self._starts, starts))
+        self._omegas = np.concatenate((self._omegas, omegas))
+        self._raw = np.concatenate((self._raw, raw))
         self._signs = np.concatenate((self._signs, signs))
-        self._amps = np.concatenate((self._amps, amps * signs[:, None]))
+        self._amps = np.concatenate((self._amps, amps))
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""

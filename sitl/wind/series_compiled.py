@@ -33,5 +33,35 @@ def sinusoid_series(tau, starts, omegas, amps, mean, lo, hi, clip, i0, out):
     return i
 
 
+@njit(cache=True)
+def schedule_block(lengths, z, pick, coin, f_lo, f_hi, amp_sigma, amp_mean, start0):
+    """RandomSinusoid._extend's arithmetic on one block of draws (lengths L_k, unit normals z (n, 3), the
+    uniforms `pick` and `coin`), element by element numpy's expressions in numpy's order: the amplitudes
+    A_k = z sigma + mean, s_k = -1 if coin < 0.5 else 1, n_k among ceil(2 L_k f_lo) .. floor(2 L_k f_hi) (the
+    nearest whole number of half-waves when none fits), Omega_k = pi n_k / L_k, the interval starts the running
+    sum of the lengths from start0. Returns (starts (n,), omegas, raw amplitudes, signs, signed amplitudes)."""
+    n = lengths.shape[0]
+    starts, omegas, signs = np.empty(n), np.empty(n), np.empty(n)
+    raw, amps = np.empty((n, 3)), np.empty((n, 3))
+    t = start0
+    for k in range(n):
+        L = lengths[k]
+        lo = max(1.0, np.ceil(2.0 * L * f_lo - 1e-9))
+        hi = np.floor(2.0 * L * f_hi + 1e-9)
+        if hi < lo:  # no whole number of half-waves fits the frequency range: the nearest (half to even)
+            lo = hi = max(1.0, np.rint(2.0 * L * f_hi))
+        half_waves = lo + min(np.trunc(pick[k] * (hi - lo + 1.0)), hi - lo)
+        omegas[k] = math.pi * half_waves / L
+        t += L
+        starts[k] = t
+        sg = -1.0 if coin[k] < 0.5 else 1.0
+        signs[k] = sg
+        for c in range(3):
+            a = z[k, c] * amp_sigma[c] + amp_mean[c]
+            raw[k, c] = a
+            amps[k, c] = a * sg
+    return starts, omegas, raw, signs, amps
+
+
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
 track(globals())
