@@ -400,7 +400,7 @@ def first_cutting_via(segs: list[Segment], points: list[Vec3], tol_m: float, sam
         legs = [(points[j], points[j + 1]) for j in (i - 1, i, i + 1) if 0 <= j < n]
         worst = 0.0
         for k in range(1, samples):
-            p = seg.sample(seg.t0 + seg.T * k / samples).pos_m
+            p = seg.position_m(seg.t0 + seg.T * k / samples)
             worst = max(worst, min(_dist_to_leg(p, a, b) for a, b in legs))
         if worst > tol_m:
             # the bulge of leg i comes from the via velocities at its ends: stop at its first via point

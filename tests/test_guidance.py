@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 import random
 
+import numpy as np
 import pytest
 
 from autopilot.guidance.quintic import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_SPEED, quintic_coeffs, quintic_eval
-from autopilot.guidance.segments import Limits, chain_duration, plan_chain
+from autopilot.guidance.segments import Limits, Segment, chain_duration, plan_chain
 
 
 def test_each_quintic_meets_its_boundary_conditions():
@@ -59,3 +60,13 @@ def test_chain_through_via_points_is_continuous_and_ends_at_rest():
     assert segs[1].heading == pytest.approx(0.0)
     assert segs[2].heading == pytest.approx(-math.pi / 4)
     assert segs[0].sample(segs[0].t_end).yaw_rad == pytest.approx(math.pi / 4)
+
+
+def test_position_alone_is_the_samples_position_bit_for_bit():
+    """Segment.position_m (what the navigator's corner check reads) is sample().pos_m, before, inside and after."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a, b, v0, v1 = (tuple(rng.normal(0.0, 30.0, 3).tolist()) for _ in range(4))
+        seg = Segment(float(rng.uniform(0, 50)), float(rng.uniform(0.5, 30)), a, b, v0, v1)
+        for t in np.linspace(seg.t0 - 1.0, seg.t_end + 1.0, 37).tolist():
+            assert seg.position_m(t) == seg.sample(t).pos_m

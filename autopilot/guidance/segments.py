@@ -69,6 +69,15 @@ class Segment:
     def t_end(self) -> float:
         return self.t0 + self.T
 
+    def position_m(self, t: float) -> Vec3:
+        """sample(t).pos_m alone (the same arithmetic: quintic_eval's position term)."""
+        tau = t - self.t0
+        tau = 0.0 if tau < 0.0 else (self.T if tau > self.T else tau)
+        out = []
+        for c0, c1, c2, c3, c4, c5 in (self.cx, self.cy, self.cz):
+            out.append(c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))))
+        return (out[0], out[1], out[2])
+
     def sample(self, t: float) -> RefSample:
         tau = t - self.t0
         tau = 0.0 if tau < 0.0 else (self.T if tau > self.T else tau)

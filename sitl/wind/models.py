@@ -461,8 +461,11 @@ def _vec(v) -> Vec3:
     return (float(x), float(y), float(z))
 
 
+_SEED0 = np.random.SeedSequence(0)  # (seeds the copy's bit generator before its state is replaced: no OS entropy)
+
+
 def _copy_rng(rng: np.random.Generator) -> np.random.Generator:
     """An independent Generator in the same state (so reset() replays the same draws)."""
-    g = np.random.Generator(type(rng.bit_generator)())
+    g = np.random.Generator(type(rng.bit_generator)(_SEED0))
     g.bit_generator.state = rng.bit_generator.state
     return g
