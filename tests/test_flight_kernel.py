@@ -115,6 +115,24 @@ def test_wind_series_equals_the_per_call_wind(spec):
                    for i, k in enumerate(range(len(t))))
 
 
+def test_wind_over_steps_equals_the_series_over_their_times(tmp_path):
+    """Scenario.series_steps_mps (one compiled pass per random sinusoid) against series_mps on
+    np.arange(k0, k0 + n) * dt: the same numbers, also where a window opens inside the block (a leg starting
+    there, a start_s / end_s window), and the same state after (the next calls agree too)."""
+    path = tmp_path / "timed.toml"
+    path.write_text('[[component]]\nmodel = "random-sinusoid"\nrange_mps = [[0, 2], [0, 1], [-1, 1]]\n'
+                    'start_s = 4.25\nend_s = 9.5\n[[component]]\nmodel = "random-sinusoid"\n'
+                    'range_mps = [[0, 1], [0, 1], [0, 0]]\n')
+    for spec in ("table3", "table4", str(path)):
+        a, b = load_wind_model(spec, 7), load_wind_model(spec, 7)
+        for stage, leg, k0, n in (("takeoff", 1, 0, 9000), ("cruise", 2, 3000, 20000), ("cruise", 2, 23000, 4000),
+                                  ("cruise", 3, 1000, 6), ("landing", 5, 40000, 15000), ("ground", 0, 0, 2000)):
+            ref = RefSample((0.0, 0.0, 0.0), stage=stage, leg=leg, stage_t0_s=3.0, stage_duration_s=17.0,
+                            leg_t0_s=5.0, leg_duration_s=9.0)
+            assert np.array_equal(a.series_steps_mps(k0, n, 0.001, ref),
+                                  b.series_mps(np.arange(k0, k0 + n) * 0.001, ref))
+
+
 def _flight(core: str, wind: str, seed: int, **cfg):
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core=core,
                                wind=wind, controller="pid", seed=seed, **cfg))

@@ -205,7 +205,9 @@ class FlightKernel:
         if w is None or k0 < w[0] or k0 + bound > w[0] + len(w[1]):
             sim = self.sim
             n = max(bound, min(limit, WIND_BLOCK))
-            series = sim.wind.series_mps(np.arange(k0, k0 + n) * sim.dt_s, ref0)
+            steps = getattr(sim.wind, "series_steps_mps", None)  # (a Scenario: one pass per component)
+            series = steps(k0, n, sim.dt_s, ref0) if steps is not None else \
+                sim.wind.series_mps(np.arange(k0, k0 + n) * sim.dt_s, ref0)
             if sim.wind_scale != 1.0:
                 series = series * sim.wind_scale
             w = self._winds = (k0, np.ascontiguousarray(series, dtype=np.float64))

@@ -53,6 +53,11 @@ class Component:
     def _series(self, tau: np.ndarray, duration: float) -> np.ndarray:
         raise NotImplementedError
 
+    def series_steps(self, k0: int, n: int, dt_s: float, stage: RefSample) -> np.ndarray:
+        """series_mps at the physics steps k0 .. k0 + n - 1 (t = k dt_s): a fresh (n, 3) array. A subclass may
+        compute it in one compiled pass (RandomSinusoid), with the same numbers."""
+        return self.series_mps(np.arange(k0, k0 + n) * dt_s, stage)
+
     def reset(self) -> None:
         """Forget any internal state (stateless components: nothing to do)."""
 
@@ -386,6 +391,25 @@ class RandomSinusoid(Component):
             v2 = l2 if v2 < l2 else (h2 if v2 > h2 else v2)
         return (v0, v1, v2)
 
+    def series_steps(self, k0: int, n: int, dt_s: float, stage: RefSample) -> np.ndarray:
+        """Component.series_steps in one compiled pass (series_compiled.sinusoid_steps): the times, the window's
+        taus and the interval search of series_mps on np.arange(k0, k0 + n) * dt_s, without the arrays between."""
+        from sitl.wind.series_compiled import sinusoid_steps
+
+        mode, t_off, lo_t, hi_t = self.window.step_span(stage)
+        if mode == 0 or n <= 0:
+            return np.zeros((max(n, 0), 3))
+        t_last = (k0 + n - 1) * dt_s
+        # (the schedule drawn past the last tau: more intervals drawn never change a value)
+        tau_last = t_last if mode == 2 else t_last - t_off
+        while self._starts[-1] <= tau_last:
+            self._extend()
+        mean, lo, hi = self._bounds
+        out = np.empty((n, 3))
+        self._i = sinusoid_steps(k0, n, dt_s, mode, t_off, lo_t, hi_t, self._starts, self._omegas, self._amps, mean,
+                                 lo, hi, self.clip is not None, self._i, out)
+        return out
+
     def _series(self, tau, duration):
         from sitl.wind.series_compiled import sinusoid_series
 
@@ -444,6 +468,21 @@ class Scenario:
         out = np.zeros((len(t_s), 3))
         for c in comps:
             out += c.series_mps(t_s, stage)
+        return out
+
+    def series_steps_mps(self, k0: int, n: int, dt_s: float, stage: RefSample) -> np.ndarray:
+        """series_mps at the physics steps k0 .. k0 + n - 1 (t = k dt_s), each component's in one pass where it
+        has one (Component.series_steps): the same numbers."""
+        key = (stage.stage, stage.leg)
+        comps = self._cache.get(key)
+        if comps is None:
+            comps = tuple(c for c in self.components if c.window.may_open(stage.stage, stage.leg))
+            self._cache[key] = comps
+        if len(comps) == 1:
+            return comps[0].series_steps(k0, n, dt_s, stage)
+        out = np.zeros((n, 3))
+        for c in comps:
+            out += c.series_steps(k0, n, dt_s, stage)
         return out
 
     def reset(self) -> None:

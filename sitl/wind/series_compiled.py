@@ -34,6 +34,41 @@ def sinusoid_series(tau, starts, omegas, amps, mean, lo, hi, clip, i0, out):
 
 
 @njit(cache=True)
+def sinusoid_steps(k0, n, dt, mode, t_off, lo_t, hi_t, starts, omegas, amps, mean, lo, hi, clip, i0, out):
+    """The series of physics steps k0 .. k0 + n - 1 (t = k dt) through a window (Window.step_span: mode, t_off,
+    lo_t, hi_t): out[j] the velocity at that step's tau where the window is open, zero where it is closed, as
+    RandomSinusoid.series_mps on np.arange(k0, k0 + n) * dt gives it (the same times, taus and interval search
+    over the open steps in order); returns the interval of the last open time (i0 if none)."""
+    m = starts.shape[0] - 1
+    i = min(max(i0, 0), m - 1)
+    last = i0
+    for j in range(n):
+        t = (k0 + j) * dt
+        if mode == 2:
+            tau = t
+        elif mode == 1:
+            tau = t - t_off
+            if not tau >= 0.0:
+                out[j, 0], out[j, 1], out[j, 2] = 0.0, 0.0, 0.0
+                continue
+        elif mode == 3 and t >= lo_t and t < hi_t:
+            tau = t - lo_t
+        else:
+            out[j, 0], out[j, 1], out[j, 2] = 0.0, 0.0, 0.0
+            continue
+        if not (starts[i] <= tau < starts[i + 1]):
+            i = np.searchsorted(starts, tau, side="right") - 1
+        s = math.sin(omegas[i] * (tau - starts[i]))
+        for c in range(3):
+            v = mean[c] + amps[i, c] * s
+            if clip:
+                v = lo[c] if v < lo[c] else (hi[c] if v > hi[c] else v)
+            out[j, c] = v
+        last = i
+    return last
+
+
+@njit(cache=True)
 def schedule_block(lengths, z, pick, coin, f_lo, f_hi, amp_sigma, amp_mean, start0):
     """RandomSinusoid._extend's arithmetic on one block of draws (lengths L_k, unit normals z (n, 3), the
     uniforms `pick` and `coin`), element by element numpy's expressions in numpy's order: the amplitudes

@@ -112,6 +112,20 @@ class Window:
             return tau >= 0.0, tau, d
         return (t_s >= self.start_s) & (t_s < self.end_s), t_s - self.start_s, self.end_s - self.start_s
 
+    def step_span(self, stage: RefSample) -> tuple[int, float, float, float]:
+        """`span_series` as parameters for a compiled loop over times t: (mode, t_off, lo, hi) with mode 0 closed,
+        1 tau = t - t_off open while tau >= 0 (stage, leg), 2 tau = t always open, 3 tau = t - lo open while
+        lo <= t < hi (start_s / end_s)."""
+        k = self.kind
+        if k == ALWAYS:
+            return 2, 0.0, 0.0, 0.0
+        if k == STAGE or k == LEG:
+            if (k == STAGE and stage.stage != self.stage_name) or (k == LEG and stage.leg != self.leg):
+                return 0, 0.0, 0.0, 0.0
+            t0 = stage.leg_t0_s if k == LEG and stage.leg_duration_s > 0.0 else stage.stage_t0_s
+            return 1, t0, 0.0, 0.0
+        return 3, self.start_s, self.start_s, self.end_s
+
     def may_open(self, stage_name: str, leg: int) -> bool:
         """False if the window cannot be open while flying (stage_name, leg); lets a sum skip components."""
         if self.kind == STAGE:
