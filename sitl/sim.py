@@ -281,20 +281,24 @@ class SampleCollector:
             if isinstance(p, list):
                 if any(s.est_pos_m is not None for s in p):
                     seen = True
-                    parts.append(estimate_arrays(p))
+                    parts.append(np.hstack(estimate_arrays(p)))
             elif p.sensing:
                 seen = True
                 if p.in_mission:
-                    r = p.kinematic_rows
-                    parts.append((r[:, 1:4], r[:, 7:11], r[:, 66:69], r[:, 72:76]))
+                    parts.append(p.kinematic_rows[:, _EST_COLUMNS])
         if not seen:
             return None
         if not parts:
             return estimate_arrays([])
-        return tuple(np.concatenate([q[i] for q in parts]) for i in range(4))
+        r = np.concatenate(parts)  # (n, 14): the four groups side by side, copied once
+        return r[:, 0:3], r[:, 3:7], r[:, 7:10], r[:, 10:14]
 
     def on_event(self, t_s: float, level: str, text: str) -> None:
         self.events.append((t_s, level, text))
+
+
+# the sample rows' columns estimate_arrays reads: truth position and quaternion, estimated position and quaternion
+_EST_COLUMNS = np.r_[1:4, 7:11, 66:69, 72:76]
 
 
 def nominal_duration_s(sim: Simulation) -> float:

@@ -377,3 +377,7 @@ def test_compiled_window_arrays_are_numpys():
         want = M._window(s, idx, idx)
         assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(got, want, strict=True))
         assert len(M._window(s, gap, M._selector(gap))[3]) == len(gap)
+        # the compiled row norms (recovery_time's wind) are _row_norms' numbers
+        from autopilot.mission.metrics_compiled import row_norms
+
+        assert np.array_equal(row_norms(s.wind_mps, 5, n - 7), M._row_norms(s.wind_mps[5:n - 7]), equal_nan=True)

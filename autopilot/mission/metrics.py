@@ -145,7 +145,12 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
     if len(idx) == 0:
         return None
     sel = _selector(idx)
-    f = _row_norms(s.wind_mps[sel])
+    if isinstance(sel, slice):  # (one run of samples: compiled, the same numbers)
+        from autopilot.mission.metrics_compiled import row_norms
+
+        f = row_norms(s.wind_mps, sel.start, sel.stop)
+    else:
+        f = _row_norms(s.wind_mps[sel])
     peak = float(f.max())
     if peak <= 1e-9:
         return None

@@ -48,5 +48,16 @@ def window_arrays(pos, ref, heading, euler, att_sp, ref_yaw, u, i0, i1):
     return d, path, att, dev3, ua, u0
 
 
+@njit("f8[::1](f8[:, :], i8, i8)", cache=True, nogil=True)
+def row_norms(a, i0, i1):
+    """The norms of rows i0 .. i1 - 1 of an (N, 3) array, sqrt((x^2 + y^2) + z^2): numpy's order along a row
+    (metrics._row_norms' numbers), without its temporaries."""
+    out = np.empty(i1 - i0)
+    for j in range(i1 - i0):
+        x, y, z = a[i0 + j, 0], a[i0 + j, 1], a[i0 + j, 2]
+        out[j] = math.sqrt((x * x + y * y) + z * z)
+    return out
+
+
 # numba's cache stamp: this file (autopilot/compiled_cache.py)
 track(globals())

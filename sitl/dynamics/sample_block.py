@@ -141,8 +141,12 @@ def series_of_parts(parts: list):
     r = np.concatenate(rows) if rows else np.zeros((0, _METRIC_WIDTH))
 
     def per_sample(values, dtype):
-        return np.concatenate([np.full(n, v, dtype=dtype) if np.ndim(v) == 0 else v
-                               for n, v in zip(lengths, values, strict=True)]) if values else np.zeros(0, dtype)
+        out = np.empty(len(r), dtype)
+        a = 0
+        for n, v in zip(lengths, values, strict=True):
+            out[a:a + n] = v  # (a part's constant, or its array)
+            a += n
+        return out
 
     columns = {name: r[:, c] if w == 1 else r[:, c:c + w] for name, c, w in _METRIC_COLUMNS}
     columns["on_ground"] = columns["on_ground"] != 0.0
