@@ -107,6 +107,22 @@ def test_magnetometer_sees_the_world_magnetic_model_in_the_body_frame():
     assert math.degrees(math.atan2(e, n)) == pytest.approx(r.d, abs=1e-9)  # declination: east of north
 
 
+def test_the_estimators_declination_lookup_is_the_world_magnetic_model_to_a_ten_thousandth_rad():
+    """The flight software looks the declination up on a 0.001 deg grid (as PX4 reads a table): within 2e-5 rad of
+    the model at the fix itself on the paper's coast and in Europe, within 1e-4 rad where the field turns fast
+    (600 km from the south magnetic pole)."""
+    from pygeomag import GeoMag
+
+    from autopilot.estimation.ekf import declination_rad
+
+    model, rng = GeoMag(), np.random.default_rng(8)
+    for lat0, lon0, tol in ((DEFAULT_HOME[0], DEFAULT_HOME[1], 2e-5), (47.4, 8.5, 2e-5), (-60.0, 140.0, 1e-4)):
+        for _ in range(40):
+            lat, lon, alt = lat0 + rng.normal(0.0, 0.05), lon0 + rng.normal(0.0, 0.05), rng.uniform(-20.0, 400.0)
+            exact = math.radians(model.calculate(glat=lat, glon=lon, alt=alt / 1000.0, time=2026.9).d)
+            assert abs(declination_rad(lat, lon, alt) - exact) < tol
+
+
 def test_sensor_parameters_take_effect_live():
     p = ParamStore({"SIM_ACC_BIAS": 0.0, "SIM_ACC_RW": 0.0})
     suite = SensorSuite(p, np.random.default_rng(1), DEFAULT_HOME)

@@ -58,7 +58,16 @@ def _geomag():
 
 
 def declination_rad(lat_deg: float, lon_deg: float, alt_m: float, year: float = 2026.9) -> float:
-    """Magnetic declination (east positive) from the World Magnetic Model (pygeomag), as PX4's geo lookup."""
+    """Magnetic declination (east positive) from the World Magnetic Model (pygeomag), looked up, as PX4's geo
+    lookup is (a table), on a grid: the fix rounded to 0.001 deg (about 110 m) and 100 m of height, each grid
+    point computed once per process (the model's declination moves ~1e-5 rad over such a cell, ~5e-5 rad near a
+    magnetic pole: far under the heading's noise; a campaign's flights fix their first position within metres of
+    one home)."""
+    return _declination_at(round(lat_deg, 3), round(lon_deg, 3), round(alt_m, -2), year)
+
+
+@functools.lru_cache(maxsize=1024)
+def _declination_at(lat_deg: float, lon_deg: float, alt_m: float, year: float) -> float:
     model, lock = _geomag()
     with lock:
         return math.radians(model.calculate(glat=lat_deg, glon=lon_deg, alt=alt_m / 1000.0, time=year).d)
