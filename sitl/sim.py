@@ -191,14 +191,16 @@ class Simulation:
                 self.touchdown_t = t + dt  # a gust that pushes it onto the pad during take-off is no landing
         self.t_s = self.step_index * dt
 
-    def step_chunks(self, chunk: int, limit_s: float) -> None:
+    def step_chunks(self, chunk: int, limit_s: float, acts=None) -> None:
         """fly_headless's stepping: one chunk of `chunk` steps; with the compiled flight core, as many chunks
         as run without a step of the reference loop (none of the state fly_headless reads between chunks can
-        change in them), up to the chunk end at or past limit_s (sitl/dynamics/flight_kernel.py)."""
+        change in them), up to the chunk end at or past limit_s (sitl/dynamics/flight_kernel.py). `acts()`:
+        whether the caller would act on the state at a chunk end; given, a step of the reference loop ends the
+        call at its chunk's end only when it would (else the state it reads stays as it is until the next)."""
         fk = getattr(self._period_step, "__self__", None)
         if fk is None:
             return self.step(chunk)
-        fk.step_chunks(self, chunk, limit_s)
+        fk.step_chunks(self, chunk, limit_s, acts)
 
     def in_mission_window(self) -> bool:
         """Metrics window: mission flying, from the start of take-off until touchdown (and not before the
@@ -326,9 +328,12 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
     wall0 = time.perf_counter()
     chunk = 100
     end_t: float | None = None
+    def acts() -> bool:  # (the end conditions below: only a step of the reference loop changes what they read)
+        return (sim.touchdown_t is not None and ap.landed) or (ap.mission_finished and not ap.nav.landed)
+
     while sim.t_s < limit:
         if on_chunk is None and end_t is None:
-            sim.step_chunks(chunk, limit)
+            sim.step_chunks(chunk, limit, acts)
         else:
             sim.step(chunk)
         if on_chunk is not None:

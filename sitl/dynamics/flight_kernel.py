@@ -407,10 +407,11 @@ class FlightKernel:
                 self.step(sim, (base - sim.step_index) % chunk)
         sim.t_s = sim.step_index * sim.dt_s
 
-    def step_chunks(self, sim, chunk: int, limit_s: float) -> None:
+    def step_chunks(self, sim, chunk: int, limit_s: float, acts=None) -> None:
         """`Simulation.step_chunks`: chunks of `chunk` steps, as many as run without a step of the reference
         loop (then the state fly_headless reads between chunks is as at the last chunk it read), ending at the
-        end of the chunk in which one ran, or at the first chunk end at or past limit_s."""
+        end of the chunk in which one ran (with `acts`: one after which acts() holds), or at the first chunk end
+        at or past limit_s."""
         dt = sim.dt_s
         base = sim.step_index
         last = base + chunk
@@ -423,10 +424,11 @@ class FlightKernel:
                 break
             nxt = base + ((k - base) // chunk + 1) * chunk  # the next chunk end after k
             if k % sim.ctrl_div == 0 and self.run(nxt if dirty else last) > 0:
-                dirty = dirty or self.last_reason == EXIT_TOUCHDOWN  # the touchdown time fly_headless reads
+                if not dirty and self.last_reason == EXIT_TOUCHDOWN:  # the touchdown time fly_headless reads
+                    dirty = acts is None or acts()
                 continue
             step_periods(sim, min(sim.ctrl_div - k % sim.ctrl_div, nxt - k))
-            dirty = True
+            dirty = dirty or acts is None or acts()
         sim.t_s = sim.step_index * dt
 
 
