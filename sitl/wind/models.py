@@ -434,14 +434,19 @@ class Scenario:
         self.source = source
         self._cache: dict[tuple[str, int], tuple] = {}
 
-    def velocity_mps(self, t_s: float, pos_m: Vec3, stage: RefSample) -> Vec3:
-        if not self.components:
-            return ZERO
+    def _open(self, stage: RefSample) -> tuple:
+        """The components whose window may open in this stage and leg (kept per stage and leg)."""
         key = (stage.stage, stage.leg)
         comps = self._cache.get(key)
         if comps is None:
             comps = tuple(c for c in self.components if c.window.may_open(stage.stage, stage.leg))
             self._cache[key] = comps
+        return comps
+
+    def velocity_mps(self, t_s: float, pos_m: Vec3, stage: RefSample) -> Vec3:
+        if not self.components:
+            return ZERO
+        comps = self._open(stage)
         if len(comps) == 1:
             return comps[0].velocity_mps(t_s, pos_m, stage)
         vx = vy = vz = 0.0
@@ -458,11 +463,7 @@ class Scenario:
 
     def series_mps(self, t_s: np.ndarray, stage: RefSample) -> np.ndarray:
         """velocity_mps at each of the times t_s for one reference stage (position-free components only)."""
-        key = (stage.stage, stage.leg)
-        comps = self._cache.get(key)
-        if comps is None:
-            comps = tuple(c for c in self.components if c.window.may_open(stage.stage, stage.leg))
-            self._cache[key] = comps
+        comps = self._open(stage)
         if len(comps) == 1:
             return comps[0].series_mps(t_s, stage)
         out = np.zeros((len(t_s), 3))
@@ -473,11 +474,7 @@ class Scenario:
     def series_steps_mps(self, k0: int, n: int, dt_s: float, stage: RefSample) -> np.ndarray:
         """series_mps at the physics steps k0 .. k0 + n - 1 (t = k dt_s), each component's in one pass where it
         has one (Component.series_steps): the same numbers."""
-        key = (stage.stage, stage.leg)
-        comps = self._cache.get(key)
-        if comps is None:
-            comps = tuple(c for c in self.components if c.window.may_open(stage.stage, stage.leg))
-            self._cache[key] = comps
+        comps = self._open(stage)
         if len(comps) == 1:
             return comps[0].series_steps(k0, n, dt_s, stage)
         out = np.zeros((n, 3))

@@ -14,22 +14,27 @@ from numba import njit
 from autopilot.compiled_cache import track
 
 
+@njit(cache=True, inline="always")
+def _value(tau, i, starts, omegas, amps, mean, lo, hi, clip, out, j):
+    """out[j] = the velocity at tau, searching its interval from i (the last one used); returns the interval."""
+    if not (starts[i] <= tau < starts[i + 1]):
+        i = np.searchsorted(starts, tau, side="right") - 1
+    s = math.sin(omegas[i] * (tau - starts[i]))
+    for c in range(3):
+        v = mean[c] + amps[i, c] * s
+        if clip:
+            v = lo[c] if v < lo[c] else (hi[c] if v > hi[c] else v)
+        out[j, c] = v
+    return i
+
+
 @njit(cache=True)
 def sinusoid_series(tau, starts, omegas, amps, mean, lo, hi, clip, i0, out):
     """out[j] = the velocity at tau[j]; starts (k + 1,) ascending interval starts, the last past max(tau);
     i0 the interval to try first (the last one used); returns the interval of the last time."""
-    m = starts.shape[0] - 1
-    i = min(max(i0, 0), m - 1)
+    i = min(max(i0, 0), starts.shape[0] - 2)
     for j in range(tau.shape[0]):
-        t = tau[j]
-        if not (starts[i] <= t < starts[i + 1]):
-            i = np.searchsorted(starts, t, side="right") - 1
-        s = math.sin(omegas[i] * (t - starts[i]))
-        for c in range(3):
-            v = mean[c] + amps[i, c] * s
-            if clip:
-                v = lo[c] if v < lo[c] else (hi[c] if v > hi[c] else v)
-            out[j, c] = v
+        i = _value(tau[j], i, starts, omegas, amps, mean, lo, hi, clip, out, j)
     return i
 
 
@@ -39,8 +44,7 @@ def sinusoid_steps(k0, n, dt, mode, t_off, lo_t, hi_t, starts, omegas, amps, mea
     lo_t, hi_t): out[j] the velocity at that step's tau where the window is open, zero where it is closed, as
     RandomSinusoid.series_mps on np.arange(k0, k0 + n) * dt gives it (the same times, taus and interval search
     over the open steps in order); returns the interval of the last open time (i0 if none)."""
-    m = starts.shape[0] - 1
-    i = min(max(i0, 0), m - 1)
+    i = min(max(i0, 0), starts.shape[0] - 2)
     last = i0
     for j in range(n):
         t = (k0 + j) * dt
@@ -56,15 +60,7 @@ def sinusoid_steps(k0, n, dt, mode, t_off, lo_t, hi_t, starts, omegas, amps, mea
         else:
             out[j, 0], out[j, 1], out[j, 2] = 0.0, 0.0, 0.0
             continue
-        if not (starts[i] <= tau < starts[i + 1]):
-            i = np.searchsorted(starts, tau, side="right") - 1
-        s = math.sin(omegas[i] * (tau - starts[i]))
-        for c in range(3):
-            v = mean[c] + amps[i, c] * s
-            if clip:
-                v = lo[c] if v < lo[c] else (hi[c] if v > hi[c] else v)
-            out[j, c] = v
-        last = i
+        i = last = _value(tau, i, starts, omegas, amps, mean, lo, hi, clip, out, j)
     return last
 
 
