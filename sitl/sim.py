@@ -328,10 +328,14 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
     wall0 = time.perf_counter()
     chunk = 100
     end_t: float | None = None
+
     def acts() -> bool:  # (the end conditions below: only a step of the reference loop changes what they read)
         return (sim.touchdown_t is not None and ap.landed) or (ap.mission_finished and not ap.nav.landed)
 
     while sim.t_s < limit:
+        if on_chunk is None and end_t is not None:  # (nothing reads the state between chunks any more)
+            sim.step(_chunks_until(sim, chunk, end_t, limit) * chunk)  # the chunks the loop would step, at once
+            break
         if on_chunk is None and end_t is None:
             sim.step_chunks(chunk, limit, acts)
         else:
@@ -346,6 +350,16 @@ def fly_headless(sim: Simulation, max_sim_s: float | None = None, after_landing_
         elif sim.t_s >= end_t:
             break
     return time.perf_counter() - wall0
+
+
+def _chunks_until(sim: Simulation, chunk: int, end_t: float, limit: float) -> int:
+    """How many chunks fly_headless's loop steps from here before a chunk end at or past end_t (or limit)."""
+    k, dt, n = sim.step_index, sim.dt_s, 0
+    while (k + n * chunk) * dt < limit:
+        n += 1
+        if (k + n * chunk) * dt >= end_t:
+            break
+    return n
 
 
 def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0, chunk: int = 10) -> None:
