@@ -2,7 +2,7 @@
 
 What a campaign worker does for one seed (`sitl.campaign_batch._Prepared.fly`: `Simulation()`, the pad, the
 flight, the metrics), on the Table III paper mission, with both trees' packages loaded side by side (the
-revision's copied under other names by `kernel_ab.copy_revision`). The two fly alternately, the same seeds, so
+revision's copied under other names by `kernel_ab.load_revision`). The two fly alternately, the same seeds, so
 a change of 5-15 % shows through a host whose speed moves by 2x within minutes. Reports the minimum and median
 time a flight of each, their ratios and the median of the per-seed ratios. Not part of `make bench`:
 
@@ -12,19 +12,16 @@ time a flight of each, their ratios and the median of the per-seed ratios. Not p
 
 from __future__ import annotations
 
-import argparse
 import importlib
 import platform
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from kernel_ab import PLAN, ROOT, copy_revision  # noqa: E402
+from kernel_ab import PLAN, ab_arguments, load_revision  # noqa: E402
 
 
 def prepared(pkg: str, controller: str, sensors: str):
@@ -33,18 +30,8 @@ def prepared(pkg: str, controller: str, sensors: str):
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("rev")
-    ap.add_argument("--controller", default="pid", choices=["pid", "pid-mpc"])
-    ap.add_argument("--sensors", default="realistic", choices=["ideal", "realistic"])
-    ap.add_argument("--runs", type=int, default=40)
-    args = ap.parse_args()
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", args.rev], check=True, capture_output=True,
-                         text=True).stdout.strip()
-    copy = Path(tempfile.gettempdir()) / f"kernel-ab-{sha[:12]}"
-    if not (copy / "sitl_rev").is_dir():
-        copy_revision(sha, copy)
-    sys.path.insert(0, str(copy))
+    args = ab_arguments(__doc__, "realistic", 40)
+    load_revision(args.rev)
     trees = {"rev": prepared("sitl_rev", args.controller, args.sensors),
              "tree": prepared("sitl", args.controller, args.sensors)}
     for p in trees.values():  # (imports, the kernels loaded or compiled, the first flights' set-up)

@@ -86,19 +86,29 @@ def per_step_s(kernel, args) -> float:
     return (time.perf_counter() - t) / (got[0] - a[0])
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def ab_arguments(doc: str, sensors: str, runs: int) -> argparse.Namespace:
+    """The A/B tools' command line: REV [--controller] [--sensors] [--runs]."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("rev")
     ap.add_argument("--controller", default="pid", choices=["pid", "pid-mpc"])
-    ap.add_argument("--sensors", default="ideal", choices=["ideal", "realistic"])
-    ap.add_argument("--runs", type=int, default=100)
-    args = ap.parse_args()
-    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", args.rev], check=True, capture_output=True,
+    ap.add_argument("--sensors", default=sensors, choices=["ideal", "realistic"])
+    ap.add_argument("--runs", type=int, default=runs)
+    return ap.parse_args()
+
+
+def load_revision(rev: str) -> None:
+    """`rev`'s packages importable as autopilot_rev / sitl_rev (copied once into the temp directory)."""
+    sha = subprocess.run(["git", "-C", str(ROOT), "rev-parse", rev], check=True, capture_output=True,
                          text=True).stdout.strip()
     copy = Path(tempfile.gettempdir()) / f"kernel-ab-{sha[:12]}"
     if not (copy / "sitl_rev").is_dir():
         copy_revision(sha, copy)
     sys.path.insert(0, str(copy))
+
+
+def main() -> int:
+    args = ab_arguments(__doc__, "ideal", 100)
+    load_revision(args.rev)
     old = capture("sitl_rev", args.controller, args.sensors)
     new = capture("sitl", args.controller, args.sensors)
     best = {"rev": float("inf"), "tree": float("inf")}
