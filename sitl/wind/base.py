@@ -22,6 +22,11 @@ class WindModel(Protocol):
         """Wind velocity at sim time t_s, position pos_m (ENU) while flying stage/leg `stage`."""
         ...
 
+    # A position-free model may also give `series_mps(t_s, stage)` (an (n, 3) array for an array of times, the
+    # same numbers) and `series_steps_mps(k0, n, dt_s, stage)` (the same at the physics steps k0 .. k0 + n - 1,
+    # t = k dt_s): the compiled flight core evaluates a stretch's wind with the second where there is one, else
+    # with the first (sitl/dynamics/flight_kernel.py).
+
 
 class NoWind:
     name = "none"
