@@ -298,12 +298,6 @@ def parse_component(table: Any) -> tuple[Callable, dict, Window]:
     return builder, params, window
 
 
-def build_component(table: Any, index: int, seed: int) -> Component:
-    """One [[component]] table -> Component; raises _Bad with a short reason."""
-    builder, params, window = parse_component(table)
-    return _built(builder, params, window, index, seed)
-
-
 def _built(builder: Callable, params: dict, window: Window, index: int, seed: int) -> Component:
     # (the checked values are immutable: numbers, tuples, strings; the dict itself is the component's own)
     return builder(dict(params), window, lambda: np.random.default_rng([seed, index]))
@@ -386,7 +380,6 @@ def load_wind(spec: str, seed: int) -> Scenario:
     """
     spec = str(spec)
     if spec in BUILTIN_SCENARIOS:
-        _check_seed(seed)
         return build_scenario(_builtin_parsed(spec), seed, spec)
     path = Path(spec)
     if not path.is_file():
