@@ -384,9 +384,14 @@ class MissionNavigator:
         return min(self.seq, max(len(self.mission.items) - 1, 0))
 
 
-def _dist_to_leg(p: Vec3, a: Vec3, b: Vec3) -> float:
+def _leg(a: Vec3, b: Vec3) -> tuple[Vec3, Vec3, float]:
+    """A leg a -> b as (a, its direction b - a, that direction's squared length)."""
     d = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
-    L2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    return a, d, d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+
+
+def _dist_to(p: Vec3, a: Vec3, d: Vec3, L2: float) -> float:
+    """Distance from p to the leg (a, d, L2) of _leg: to its nearest point, the ends included."""
     u = 0.0 if L2 <= 0.0 else ((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1] + (p[2] - a[2]) * d[2]) / L2
     u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
     return math.dist(p, (a[0] + u * d[0], a[1] + u * d[1], a[2] + u * d[2]))
@@ -397,11 +402,17 @@ def first_cutting_via(segs: list[Segment], points: list[Vec3], tol_m: float, sam
     (its two neighbouring legs) by more than tol_m; None when the whole chain stays within it."""
     n = len(segs)
     for i, seg in enumerate(segs):
-        legs = [(points[j], points[j + 1]) for j in (i - 1, i, i + 1) if 0 <= j < n]
+        legs = [_leg(points[j], points[j + 1]) for j in (i - 1, i, i + 1) if 0 <= j < n]
         worst = 0.0
         for k in range(1, samples):
             p = seg.position_m(seg.t0 + seg.T * k / samples)
-            worst = max(worst, min(_dist_to_leg(p, a, b) for a, b in legs))
+            best = math.inf  # (the nearest of the legs; then the farthest sample: min and max, written out)
+            for a, d, L2 in legs:
+                x = _dist_to(p, a, d, L2)
+                if x < best:
+                    best = x
+            if best > worst:
+                worst = best
         if worst > tol_m:
             # the bulge of leg i comes from the via velocities at its ends: stop at its first via point
             return i if i >= 1 else 1

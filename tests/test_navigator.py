@@ -148,3 +148,28 @@ def test_a_shallow_landing_approach_flies_level_to_above_the_point_then_descends
     moving_down_and_across = [s for s in col2.samples if s.stage == "landing" and 0.05 < s.ref_pos_m[0] < 1.95
                               and s.ref_pos_m[2] < 4.9]
     assert len(legs) == 1 and moving_down_and_across
+
+
+def test_corner_check_finds_the_via_point_whose_reference_leaves_the_polyline():
+    """first_cutting_via against the reference sampled densely: a chain through a right-angle corner bulges out
+    by some distance; a tolerance ten times that finds no cut, a tenth of it the corner (via point 1), and a
+    straight chain through the same number of points never cuts."""
+    from autopilot.guidance.segments import Limits, plan_chain
+    from autopilot.navigator import first_cutting_via
+
+    def off_polyline(p, pts):
+        best = math.inf
+        for a, b in zip(pts, pts[1:], strict=False):
+            d = [b[i] - a[i] for i in range(3)]
+            u = max(0.0, min(1.0, sum((p[i] - a[i]) * d[i] for i in range(3)) / sum(x * x for x in d)))
+            best = min(best, math.dist(p, [a[i] + u * d[i] for i in range(3)]))
+        return best
+
+    corner = [(0.0, 0.0, 20.0), (100.0, 0.0, 20.0), (100.0, 100.0, 20.0)]
+    segs = plan_chain(0.0, corner, Limits(), 0.0, "cruise", 1)
+    bulge = max(off_polyline(s.position_m(s.t0 + s.T * k / 500), corner) for s in segs for k in range(501))
+    assert bulge > 0.5
+    assert first_cutting_via(segs, corner, 10.0 * bulge) is None
+    assert first_cutting_via(segs, corner, 0.1 * bulge) == 1
+    line = [(0.0, 0.0, 20.0), (100.0, 0.0, 20.0), (200.0, 0.0, 20.0)]
+    assert first_cutting_via(plan_chain(0.0, line, Limits(), 0.0, "cruise", 1), line, 1e-6) is None
