@@ -33,6 +33,10 @@ class KernelSensing:
         self._no_noise = tuple(np.zeros((1, n)) for n in (12, 9, 2, 3))  # (placeholders: warm-up, ideal sensing)
         realistic = type(sim.sensors) is SensorSuite
         self.sgeo = np.array([*sim.sensors.gps.frame.geodetic_params(), 3.0]) if realistic else geo
+        if realistic:  # each sensor's first noise block drawn through the compiled ziggurat (the same numbers)
+            for m in (sim.sensors.imu, sim.sensors.gps, sim.sensors.baro, sim.sensors.mag):
+                if m.noise.buf is None:
+                    m.noise.rows(1, SC.fill_normals)
         # (last IMU sample, estimator time) as the last stretch left the suite and the estimator
         self._synced: tuple | None = None
 
