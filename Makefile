@@ -34,9 +34,10 @@ warm:
 	    "--controller pid --sensors ideal --wind dryden-light"; do \
 	  $(BIN)/sitl fly missions/paper_table1.plan --core numba $$args --quiet >/dev/null || exit 1; done
 	@# the kernels the flight inlines but the equality tests also call on their own (the mixer, the PID, the
-	@# guidance sample, the sensors' and the EKF's steps, mpc_step): compiled here once, not in the suite
+	@# guidance sample, the sensors' and the EKF's steps, mpc_step, the wind's series over times): compiled here
+	@# once, not in the suite
 	@$(BIN)/python -m pytest -q -n 0 -p no:cacheprovider tests/test_flight_kernel.py tests/test_flight_kernel_sensing.py \
-	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step or covariance" >/dev/null
+	    tests/test_mpc_compiled.py -k "mixer or pid_cascade or guidance_sample or sensor_step or ekf_step or mpc_step or covariance or wind_series" >/dev/null
 	@# pytest's rewritten test modules (its assertion rewriting), cached in tests/__pycache__ as pip caches byte
 	@# code at install: where PYTHONDONTWRITEBYTECODE is set (as on this project's CI machines) pytest never
 	@# writes them, and every xdist worker rewrote all test modules again (collection 5.5 s, 2.2 s from the
