@@ -26,10 +26,10 @@ from sitl.wind.models import (  # noqa: E402
     Fourier,
     OneMinusCosine,
     Pulse,
-    RandomSinusoid,
     Sinusoid,
     Step,
 )
+from sitl.wind.random_sinusoid import RandomSinusoid  # noqa: E402
 from sitl.wind.timeline import PaperTimeline  # noqa: E402
 from sitl.wind.window import Window  # noqa: E402
 

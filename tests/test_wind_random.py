@@ -8,7 +8,7 @@ import numpy as np
 
 from autopilot.types import RefSample
 from sitl.wind import load_wind
-from sitl.wind.models import RandomSinusoid
+from sitl.wind.random_sinusoid import RandomSinusoid
 from sitl.wind.timeline import PaperTimeline
 
 ORIGIN = (0.0, 0.0, 5.0)

@@ -29,11 +29,11 @@ from sitl.wind.models import (
     Fourier,
     OneMinusCosine,
     Pulse,
-    RandomSinusoid,
     Scenario,
     Sinusoid,
     Step,
 )
+from sitl.wind.random_sinusoid import RandomSinusoid
 from sitl.wind.window import Window
 
 if sys.version_info >= (3, 11):
