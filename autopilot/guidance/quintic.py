@@ -26,10 +26,16 @@ def quintic_coeffs(p0: float, v0: float, a0: float, p1: float, v1: float, a1: fl
     return (p0, v0, 0.5 * a0, c3, c4, c5)
 
 
+def quintic_position(c: tuple[float, ...], t: float) -> float:
+    """Position at t (Horner form): quintic_eval's first term."""
+    c0, c1, c2, c3, c4, c5 = c
+    return c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5))))
+
+
 def quintic_eval(c: tuple[float, ...], t: float) -> tuple[float, float, float]:
     """Position, velocity and acceleration at t (Horner form)."""
     c0, c1, c2, c3, c4, c5 = c
-    p = c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5))))
+    p = quintic_position(c, t)
     v = c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
     a = 2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
     return p, v, a

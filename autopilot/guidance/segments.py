@@ -18,6 +18,7 @@ from autopilot.guidance.quintic import (
     heading_rad,
     quintic_coeffs,
     quintic_eval,
+    quintic_position,
     wrap_pi,
 )
 from autopilot.types import RefSample, Vec3
@@ -69,18 +70,18 @@ class Segment:
     def t_end(self) -> float:
         return self.t0 + self.T
 
-    def position_m(self, t: float) -> Vec3:
-        """sample(t).pos_m alone (the same arithmetic: quintic_eval's position term)."""
+    def _tau(self, t: float) -> float:
+        """The segment's own time at t, held at its ends."""
         tau = t - self.t0
-        tau = 0.0 if tau < 0.0 else (self.T if tau > self.T else tau)
-        out = []
-        for c0, c1, c2, c3, c4, c5 in (self.cx, self.cy, self.cz):
-            out.append(c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5)))))
-        return (out[0], out[1], out[2])
+        return 0.0 if tau < 0.0 else (self.T if tau > self.T else tau)
+
+    def position_m(self, t: float) -> Vec3:
+        """sample(t).pos_m alone (quintic_position: quintic_eval's position term)."""
+        tau = self._tau(t)
+        return (quintic_position(self.cx, tau), quintic_position(self.cy, tau), quintic_position(self.cz, tau))
 
     def sample(self, t: float) -> RefSample:
-        tau = t - self.t0
-        tau = 0.0 if tau < 0.0 else (self.T if tau > self.T else tau)
+        tau = self._tau(t)
         x, vx, ax = quintic_eval(self.cx, tau)
         y, vy, ay = quintic_eval(self.cy, tau)
         z, vz, az = quintic_eval(self.cz, tau)

@@ -103,10 +103,9 @@ def _stats_t(t: np.ndarray) -> dict:
     """_stats of a (3, N) series, each axis a contiguous row."""
     if t.shape[1] == 0:
         return {"mean_abs": [None] * 3, "max_abs": [None] * 3, "rms": [None] * 3, "rms_3d": None}
-    a = np.abs(t)
     sq = t * t
-    return {"mean_abs": a.mean(axis=1).tolist(), "max_abs": a.max(axis=1).tolist(),
-            "rms": np.sqrt(sq.mean(axis=1)).tolist(), "rms_3d": float(np.sqrt((sq[0] + sq[1] + sq[2]).mean()))}
+    return {**_abs_stats(t), "rms": np.sqrt(sq.mean(axis=1)).tolist(),
+            "rms_3d": float(np.sqrt((sq[0] + sq[1] + sq[2]).mean()))}
 
 
 def _abs_stats(t: np.ndarray) -> dict:
