@@ -120,7 +120,7 @@ class RandomSinusoid(Component):
         taus and the interval search of series_mps on np.arange(k0, k0 + n) * dt_s, without the arrays between."""
         from sitl.wind.series_compiled import sinusoid_steps
 
-        mode, t_off, lo_t, hi_t = self.window.step_span(stage)
+        mode, t_off, lo_t, hi_t, _ = self.window.step_span(stage)
         if mode == 0 or n <= 0:
             return np.zeros((max(n, 0), 3))
         t_last = (k0 + n - 1) * dt_s

@@ -94,37 +94,34 @@ class Window:
             return None
         return (t_s - self.start_s, self.end_s - self.start_s)
 
+    def step_span(self, stage: RefSample) -> tuple[int, float, float, float, float]:
+        """The window over times t in one stage, as parameters (a compiled loop reads them; span_series applies
+        them to an array): (mode, t_off, lo, hi, duration) with mode 0 closed, 1 tau = t - t_off open while
+        tau >= 0 (stage, leg), 2 tau = t always open, 3 tau = t - lo open while lo <= t < hi (start_s / end_s)."""
+        k = self.kind
+        if k == ALWAYS:
+            return 2, 0.0, 0.0, 0.0, math.inf
+        if k == STAGE or k == LEG:
+            if (k == STAGE and stage.stage != self.stage_name) or (k == LEG and stage.leg != self.leg):
+                return 0, 0.0, 0.0, 0.0, 0.0
+            if k == LEG and stage.leg_duration_s > 0.0:
+                return 1, stage.leg_t0_s, 0.0, 0.0, stage.leg_duration_s
+            return 1, stage.stage_t0_s, 0.0, 0.0, stage.stage_duration_s
+        return 3, self.start_s, self.start_s, self.end_s, self.end_s - self.start_s
+
     def span_series(self, t_s, stage: RefSample):
         """`span` over an array of times: (open mask, tau array, duration), the same arithmetic per element."""
         import numpy as np
 
-        k = self.kind
-        if k == ALWAYS:
-            return np.ones(t_s.shape, bool), t_s, math.inf
-        if k == STAGE or k == LEG:
-            if (k == STAGE and stage.stage != self.stage_name) or (k == LEG and stage.leg != self.leg):
-                return np.zeros(t_s.shape, bool), t_s, 0.0
-            d = stage.leg_duration_s if k == LEG else 0.0
-            if d > 0.0:
-                tau = t_s - stage.leg_t0_s
-            else:
-                tau, d = t_s - stage.stage_t0_s, stage.stage_duration_s
+        mode, t_off, lo, hi, d = self.step_span(stage)
+        if mode == 2:
+            return np.ones(t_s.shape, bool), t_s, d
+        if mode == 0:
+            return np.zeros(t_s.shape, bool), t_s, d
+        if mode == 1:
+            tau = t_s - t_off
             return tau >= 0.0, tau, d
-        return (t_s >= self.start_s) & (t_s < self.end_s), t_s - self.start_s, self.end_s - self.start_s
-
-    def step_span(self, stage: RefSample) -> tuple[int, float, float, float]:
-        """`span_series` as parameters for a compiled loop over times t: (mode, t_off, lo, hi) with mode 0 closed,
-        1 tau = t - t_off open while tau >= 0 (stage, leg), 2 tau = t always open, 3 tau = t - lo open while
-        lo <= t < hi (start_s / end_s)."""
-        k = self.kind
-        if k == ALWAYS:
-            return 2, 0.0, 0.0, 0.0
-        if k == STAGE or k == LEG:
-            if (k == STAGE and stage.stage != self.stage_name) or (k == LEG and stage.leg != self.leg):
-                return 0, 0.0, 0.0, 0.0
-            t0 = stage.leg_t0_s if k == LEG and stage.leg_duration_s > 0.0 else stage.stage_t0_s
-            return 1, t0, 0.0, 0.0
-        return 3, self.start_s, self.start_s, self.end_s
+        return (t_s >= lo) & (t_s < hi), t_s - lo, d
 
     def may_open(self, stage_name: str, leg: int) -> bool:
         """False if the window cannot be open while flying (stage_name, leg); lets a sum skip components."""
