@@ -1,7 +1,7 @@
 """Back-to-back MAVSDK uploads through a lossy link, over many link seeds (docs/links.md, "The final ACK").
 
 Per seed: a fresh `sitl run` with faults on its MAVSDK link (loss each way, 2 % duplication and 2 % reordering
-unless --duplicate/--reorder say otherwise),
+unless --duplicate/--reorder say otherwise; `--duplicate in=0.02` duplicates only what the vehicle receives),
 then fence -> rally -> mission -> mission uploads with no pause between them (the vehicle's questions about
 each final ACK meet the next upload, sometimes one whose MISSION_COUNT was lost), each without user retry; the
 stored sets read over the clean link afterwards. Prints one line per seed and a JSON summary.
@@ -67,7 +67,7 @@ def _alarm(_signum, _frame):
     raise Hung
 
 
-def run_seed(seed: int, loss: float, duplicate: float = 0.02, reorder: float = 0.02) -> dict:
+def run_seed(seed: int, loss: float, duplicate: float | str = 0.02, reorder: float = 0.02) -> dict:
     t0 = time.monotonic()
     with vehicle(speed=10, controller="pid", home=blt.HOME, link_faults={"loss": loss, "duplicate": duplicate,
                                                                          "reorder": reorder},
@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=30)
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--loss", type=float, default=0.1)
-    ap.add_argument("--duplicate", type=float, default=0.02)
+    ap.add_argument("--duplicate", default="0.02",
+                    help="probability, or in=P / out=P for one direction (in: the frames the vehicle receives)")
     ap.add_argument("--reorder", type=float, default=0.02)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)

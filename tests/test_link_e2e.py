@@ -96,9 +96,12 @@ def test_the_injector_in_testing_vehicle_builds_the_cli_flags():
 
 
 def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
-    """MAVSDK's own retries over 10 % loss each way (+ duplication, reordering): the whole parameter list, set
-    and read back, then a fence, a rally and two mission uploads back to back (benchmarks/back_to_back_uploads.py
-    runs these over many seeds). Budgets: each step 5+ attempts, so a failure here is < 0.1 %."""
+    """MAVSDK's own retries over 10 % loss each way (+ reordering each way, duplication of what the vehicle
+    receives): the whole parameter list, set and read back, then a fence, a rally and two mission uploads back
+    to back (benchmarks/back_to_back_uploads.py runs these over many seeds). Budgets: each step 5+ attempts, so
+    a failure here is < 0.1 %. The vehicle's own frames are not duplicated: a final MISSION_ACK the link delivers
+    twice can reach MAVSDK's next upload, which it ends with PROTOCOL_ERROR whatever the vehicle does
+    (docs/links.md, "Back-to-back uploads on a lossy link"; that measured ~2 % of uploads)."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
     from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
@@ -131,9 +134,9 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
             for mission in (first, second):
                 await raw.upload_mission(mission)
 
-    with vehicle(speed=10, controller="pid", core="python", home=blt.HOME, link_faults={"loss": 0.1, "duplicate": 0.02,
-                                                                         "reorder": 0.02},
-                 link_seed=5, link_faults_on="mavsdk", startup_timeout_s=60) as v:
+    faults = {"loss": 0.1, "duplicate": "in=0.02", "reorder": 0.02}
+    with vehicle(speed=10, controller="pid", core="python", home=blt.HOME, link_faults=faults, link_seed=5,
+                 link_faults_on="mavsdk", startup_timeout_s=60) as v:
         asyncio.run(asyncio.wait_for(body(v.mavsdk_url), 120))
         clean = blt.CleanLink(v.pymavlink_url)
         try:

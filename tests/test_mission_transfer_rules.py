@@ -268,3 +268,54 @@ def test_the_probes_stop_when_the_sender_moves_on(gcs):
     assert gcs.wait("MISSION_ACK", 1.0)
     gcs.send(M.MAVLink_mission_request_list_message(1, 1, 0))  # the sender moved on at once
     assert requests_until(gcs, 1.5) == []  # no ACK, no probe
+
+
+class OrderedSender:
+    """MAVSDK's UploadWorkItem as read in its source (mavlink_mission_transfer_client.cpp), taking the vehicle's
+    messages in the order they arrive: a MISSION_REQUEST_INT for seq sends item seq and expects seq + 1 next (an
+    earlier seq too: it goes back), one for a later seq is ignored, and a MISSION_ACK ends the upload: SUCCESS only
+    if the last item was the last one sent, else PROTOCOL_ERROR, whatever the ACK's mission type."""
+
+    def __init__(self, g: PyGcs, its: list) -> None:
+        self.g, self.its, self.next, self.result = g, its, 0, None
+
+    def take(self, m) -> None:
+        t = m.get_type()
+        if self.result is not None:
+            return
+        if t == "MISSION_REQUEST_INT" and m.seq <= self.next:
+            self.next = m.seq + 1
+            self.g.send(self.its[m.seq])
+        elif t == "MISSION_REQUEST":
+            self.g.send(unsupported(self.its[0].mission_type))  # the answer to a question; its state unchanged
+        elif t == "MISSION_ACK":
+            ok = m.type == M.MAV_MISSION_ACCEPTED and self.next == len(self.its)
+            self.result = "SUCCESS" if ok else "PROTOCOL_ERROR"
+
+
+def test_a_sender_that_answers_late_is_asked_for_the_last_item_again_before_the_ack(gcs):
+    """A stalled MAVSDK (a loaded machine) takes the vehicle's re-requests of the last item and the probe for
+    the item before it all at once: its copy of the last item reaches the vehicle while it expects the earlier
+    item. The vehicle asks for the last item once more before the ACK, so the ACK finds it at the end (the
+    failure this guards against: PROTOCOL_ERROR on a lossy link in CI)."""
+    its = items(3)
+    sender = OrderedSender(gcs, its)
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(its), 0))
+    for s in range(2):
+        req = gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s)
+        assert req is not None
+        sender.take(req)
+    backlog = []  # the stall: requests pile up until the vehicle probes for the item before the last
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end and not any(m.seq == 1 for m in backlog):
+        backlog += [m for m in gcs.pump(0.02) if m.get_type() == "MISSION_REQUEST_INT"]
+    assert [m.seq for m in backlog][0] == 2 and backlog[-1].seq == 1
+    for m in backlog:
+        sender.take(m)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end and sender.result is None:
+        for m in gcs.pump(0.02):
+            if m.get_type().startswith("MISSION_"):
+                sender.take(m)
+    assert sender.result == "SUCCESS"
+    assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in its]

@@ -2,25 +2,27 @@
 
 Upload: MISSION_COUNT -> MISSION_REQUEST_INT for seq 0..n-1 -> MISSION_ITEM_INT -> MISSION_ACK with the
 mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requests the item it needs on its own
-wall-clock timeout (RETRY_S: 0.1 s where PX4 waits 0.25 s, see there; longer when the measured round trip is:
-MAVSDK never resends an item by itself) for as long as the sender is heard, and gives the transfer up after
+wall-clock timeout (RETRY_S: 0.1 s where PX4 waits 0.25 s, see there; longer when the measured round trip is: MAVSDK
+never resends an item by itself) for as long as the sender is heard, and gives the transfer up after
 PROTOCOL_TIMEOUT_S of silence from it. It advances only on the item it asked for: duplicates, late and reordered
 items are ignored (no extra request either: each one would spend the client's retry budget), except an item older
 than the last one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores
-requests beyond the one it expects, so the vehicle asks for the item after the stale one. Every second re-request
-of an item asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
+requests beyond the one it expects, so the vehicle asks for the item after the stale one. Every second re-request of
+an item asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
 request that follows is a fresh item to MAVSDK (its per-item budget of 5 sends starts again); a MISSION_COUNT from
 the same sender starts the transfer again from item 0 (at item 0 that is PX4's "request lost, ask again"; later it
 is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late copy. Like PX4
-the final MISSION_ACK goes out once, and a re-sent last item is answered with it again. MAVSDK never re-sends the
-last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks whether the ACK arrived
-(sitl/mavlink/final_ack.py: a MISSION_REQUEST, which MAVSDK answers without changing its state, and the packet
-sequence numbers, which tell the old upload from a next one whose MISSION_COUNT was lost) and sends it again only
-to the old upload. A blind repeat of the ACK would end such a next transfer (MAVSDK does not check an ACK's
-mission type), and so would a MISSION_REQUEST_INT (MAVSDK stops re-sending its COUNT on any). The received items
-are validated (autopilot.mission.model.validate_items) and replace the stored set only when the transfer is
-complete and valid; anything else leaves the good mission in place. Items are stored exactly as received (NaNs
-included); degE7 <-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
+the final MISSION_ACK goes out once, and a re-sent last item is answered with it again; if the last item came while
+the vehicle's latest request asked for an earlier item (a probe: the item answers an earlier request), it first asks
+for the last item once more, since MAVSDK takes requests in order and would meet the ACK rewound. MAVSDK never re-
+sends the last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks whether the ACK
+arrived (sitl/mavlink/final_ack.py: a MISSION_REQUEST, which MAVSDK answers without changing its state, and the
+packet sequence numbers, which tell the old upload from a next one whose MISSION_COUNT was lost) and sends it again
+only to the old upload. A blind repeat of the ACK would end such a next transfer (MAVSDK does not check an ACK's
+mission type), and so would a MISSION_REQUEST_INT (MAVSDK stops re-sending its COUNT on any). The received items are
+validated (autopilot.mission.model.validate_items) and replace the stored set only when the transfer is complete and
+valid; anything else leaves the good mission in place. Items are stored exactly as received (NaNs included); degE7
+<-> degrees goes through sitl.mavlink.frames, so a download is bit exact.
 
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT per item (the ground
 station drives it and retries). MISSION_CLEAR_ALL and MISSION_SET_CURRENT are answered; progress is MISSION_CURRENT
@@ -85,6 +87,7 @@ class Upload:
     retries: int = 0
     probed: bool = False  # the last re-request asked for next_seq - 1 (see MissionService.tick)
     last_requests: int = 0  # MISSION_REQUEST_INTs sent for the last item
+    last_sent_seq: int = -1  # the item the latest MISSION_REQUEST_INT asked for (a probe asks for an earlier one)
 
     @property
     def next_seq(self) -> int:
@@ -213,6 +216,8 @@ class MissionService:
                 if fin.answered(msg, self.s.wall(), is_item):
                     self.s.send(fin.link, fin.ack_msg())
                 return
+            if is_item and self.upload is None:
+                return  # a late answer to one of the vehicle's own requests (no request goes out without a COUNT)
             if t != "MISSION_ACK" or int(msg.mission_type) != fin.mission_type:
                 self.finished = None  # the sender has moved on (an answer of another type too): no more probes
         if t == "MISSION_COUNT":
@@ -287,6 +292,7 @@ class MissionService:
     def _send_request(self, up: Upload, seq: int) -> None:
         if seq == up.count - 1:
             up.last_requests += 1  # each may draw a copy of the last item (final_ack.py)
+        up.last_sent_seq = seq
         self.s.send(up.link, M.MAVLink_mission_request_int_message(up.sysid, up.compid, seq, up.mission_type))
 
     def _item(self, link, msg) -> None:
@@ -321,6 +327,12 @@ class MissionService:
             self._request_next(now)
             return
         self.upload = None
+        if up.last_sent_seq != up.count - 1:
+            # the last item answers an earlier request, and a later one asked for an earlier item (a probe, or a
+            # walk forward): a sender that takes its requests in order (MAVSDK, stalled on a loaded machine or
+            # behind a slow link) goes back to that item on it, and an ACK reaching it there ends its upload with
+            # PROTOCOL_ERROR. Asking for the last item once more, ahead of the ACK, leaves it at the end again
+            self._send_request(up, up.count - 1)
         self._finish(msg, up)
 
     def _finish(self, msg, up: Upload) -> None:
