@@ -14,9 +14,9 @@ the same sender starts the transfer again from item 0 (at item 0 that is PX4's "
 is a client that gave up and restarted), unless it comes within COUNT_DUPLICATE_S of an item: a late copy. Like PX4
 the final MISSION_ACK goes out once, and a re-sent last item is answered with it again; if the last item came while
 the vehicle's latest request asked for an earlier item (a probe: the item answers an earlier request), it first asks
-for the last item once more, since MAVSDK takes requests in order and would meet the ACK rewound. MAVSDK never re-
-sends the last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks whether the ACK
-arrived (sitl/mavlink/final_ack.py: a MISSION_REQUEST, which MAVSDK answers without changing its state, and the
+for the last item once more, since MAVSDK takes requests in order and would meet the ACK rewound. MAVSDK never
+re-sends the last item by itself (a lost ACK would time its upload out), so beyond PX4 the vehicle asks whether the
+ACK arrived (sitl/mavlink/final_ack.py: a MISSION_REQUEST, which MAVSDK answers without changing its state, and the
 packet sequence numbers, which tell the old upload from a next one whose MISSION_COUNT was lost) and sends it again
 only to the old upload. A blind repeat of the ACK would end such a next transfer (MAVSDK does not check an ACK's
 mission type), and so would a MISSION_REQUEST_INT (MAVSDK stops re-sending its COUNT on any). The received items are
