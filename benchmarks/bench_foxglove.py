@@ -64,7 +64,8 @@ async def _client(url: str) -> None:
     end = time.monotonic() + 30
     while True:
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None)
+            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None, ping_interval=None,
+                                          close_timeout=1.0)  # (not 10 s behind the queued data)
             break
         except OSError:
             if time.monotonic() > end:

@@ -33,8 +33,10 @@ async def _session(url: str, topics: list[str], done: Callable[[Session], bool],
     end = loop.time() + timeout_s
     while True:  # the server may still be starting
         try:
+            # close_timeout: a session ends by closing while the server streams; websockets would wait 10 s
+            # (its default) for the server's close frame behind the data already queued for this client
             ws = await websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None, open_timeout=timeout_s,
-                                          ping_interval=None)
+                                          ping_interval=None, close_timeout=1.0)
             break
         except OSError:
             if loop.time() > end:

@@ -272,8 +272,9 @@ def test_arm_takeoff_hold_land_autodisarm_and_modes(vehicles):
 
 @pytest.mark.slow
 def test_mission_example_style_pause_resume_finish_and_return(vehicles):
-    """MAVSDK's mission example, on a 9-item coastal mission at --speed 5 with the default controller."""
-    v = vehicles(speed=5.0, controller="pid-mpc", core="numba")  # (a long flight: the compiled core costs less)
+    """MAVSDK's mission example, on a 9-item coastal mission at --speed 10 with the default controller."""
+    speed = 10.0  # (20 holds too, but position telemetry, capped at 50 Hz wall, would sample the legs every 4 m)
+    v = vehicles(speed=speed, controller="pid-mpc", core="numba")  # (a long flight: the compiled core costs less)
     wps = [(20, 10, 15), (60, 10, 15), (80, 40, 20), (60, 70, 20), (20, 70, 18), (0, 40, 15), (30, 30, 15),
            (50, 20, 12), (10, 5, 10)]
 
@@ -308,11 +309,11 @@ def test_mission_example_style_pause_resume_finish_and_return(vehicles):
             await asyncio.wait_for(first(d.mission.subscribe_mission_progress(), lambda p: p.current >= 2), 60)
             await d.mission.pause_mission()
             await asyncio.wait_for(first(d.tel.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD), 5)
-            await asyncio.sleep(2.5)  # 12.5 s of flight time to brake and settle
+            await asyncio.sleep(12.5 / speed)  # 12.5 s of flight time to brake and settle
             vel = await d.tel.velocity_ned()
             assert math.hypot(vel.north_m_s, vel.east_m_s, vel.down_m_s) < 0.5
             p1 = await d.tel.position()
-            await asyncio.sleep(0.6)
+            await asyncio.sleep(3.0 / speed)
             p2 = await d.tel.position()
             assert math.dist(enu(p1.latitude_deg, p1.longitude_deg, p1.relative_altitude_m),
                              enu(p2.latitude_deg, p2.longitude_deg, p2.relative_altitude_m)) < 0.5
