@@ -39,6 +39,7 @@ def test_fixture_radio_reports_the_bad_link(sitl_vehicle):
         gcs.close()
 
 
+@pytest.mark.slow
 def test_mavsdk_round_trips_through_loss_duplication_and_reordering():
     r = blt.run_loss(0.05, 2, seed=3, duplicate=0.02, reorder=0.02, latency_ms=0.0)
     assert r["never_partial"], r["results"]

@@ -63,6 +63,7 @@ async def take_off(d, alt_m: float = 2.5):
     await until(up, 30.0)
 
 
+@pytest.mark.slow
 def test_orbit_follow_me_and_manual_control(vehicles):
     v = vehicles(speed=SPEED)
 

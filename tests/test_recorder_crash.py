@@ -128,6 +128,7 @@ def _wait_complete(path: str, timeout_s: float = 20.0):
         time.sleep(0.1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pace,writer,target", [("paced", "process", "process"), ("fast", "process", "group"),
                                                 ("paced", "direct", "process"), ("fast", "direct", "process")])
 def test_sigkilled_writer_leaves_a_readable_log(child_proc, tmp_path, pace, writer, target):

@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
@@ -23,6 +25,7 @@ STOP_S = 3.0
 LAND_TOLERANCE_M = 1.0
 
 
+@pytest.mark.slow
 def test_sigstop_mid_mission_is_reported_and_the_flight_lands_on_its_point(tmp_path: Path):
     home = (-2.2100, -80.9610, 2.0)
     plan = _short_plan(tmp_path, home, land=True)
