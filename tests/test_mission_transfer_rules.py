@@ -319,3 +319,16 @@ def test_a_sender_that_answers_late_is_asked_for_the_last_item_again_before_the_
                 sender.take(m)
     assert sender.result == "SUCCESS"
     assert stored(gcs) == [(m.seq, m.x, m.y, m.z) for m in its]
+
+
+def test_a_late_item_after_the_final_ack_does_not_end_the_questions(gcs):
+    """A late copy of an earlier item (an answer to one of the vehicle's own requests, reordered or held up) is
+    no sign that the sender moved on: no request goes out without a COUNT, so it is no next upload's item. The
+    questions about the final ACK go on, and an answer after them still gets the ACK again."""
+    its = items(3)
+    upload(gcs, its)
+    gcs.send(its[1])  # the late copy, after the ACK (lost: the sender still waits)
+    probe(gcs, its)
+    gcs.send(unsupported(0))
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
