@@ -35,3 +35,16 @@ def test_a_cold_sitl_fly_says_it_compiles_first(tmp_path):
 
 def _env() -> dict:
     return {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+
+
+def test_a_warm_cache_is_remembered_per_sources_without_numba(tmp_path):
+    """A cache found warm is remembered with a digest of the sources: the next check of the same sources imports
+    neither numba nor the kernels; a marker for other sources (an edit, another numba) is not believed."""
+    code = ("import sys; from sitl.dynamics import compile_state as cs; m = cs._warm_marker(); "
+            "m.write_text(sys.argv[1] if sys.argv[1] != 'key' else cs._sources_key()); "
+            "print(cs.kernels_cached(), 'numba' in sys.modules)")
+    env = {**_env(), "NUMBA_CACHE_DIR": str(tmp_path)}  # an empty cache: numba's own check says cold
+    for marker, want in (("key", "True False"), ("0" * 64, "False True")):
+        out = subprocess.run([sys.executable, "-c", code, marker], capture_output=True, text=True, timeout=60,
+                             env=env, cwd=ROOT)
+        assert out.stdout.strip() == want, out.stderr

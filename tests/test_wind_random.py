@@ -146,6 +146,7 @@ def test_interval_draws_equal_the_scalar_recipe_bit_for_bit():
     cases = ((0, (1.0, 4.0), (0.05, 0.5)), (3, (0.2, 1.0), (0.6, 0.9)), (7, (1.0, 60.0), (0.01, 2.0)))
     for seed, interval, freq in cases:
         m = make(seed, interval_s=interval, frequency_hz=freq)
+        m.schedule(0.0)  # the first block (drawn when first asked for)
         m.schedule(m._starts[-1] + 1.0)  # a second block
         n = len(m._omegas) // m.BLOCK
         starts, omegas, raw, amps = _scalar_schedule(seed, n, interval, freq, m.BLOCK)

@@ -7,16 +7,66 @@ kernel (`stretch_kernel.fly_stretch`) stands for the rest: they are compiled and
 
 from __future__ import annotations
 
+import hashlib
+import os
 import sys
+from importlib import metadata
+from pathlib import Path
 
 NOTICE = ("compiling the flight kernels (numba, once per install or kernel change: about a minute on two cores); "
           "later runs load them from the cache")
 
 
+_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _warm_marker() -> Path:
+    """Where a warm cache is remembered: beside numba's cache (NUMBA_CACHE_DIR, or the kernels' __pycache__), so
+    emptying the cache forgets it too."""
+    d = os.environ.get("NUMBA_CACHE_DIR")
+    if d:
+        return Path(d) / "coastal-sitl-kernels-warm.txt"
+    return Path(__file__).parent / "__pycache__" / "kernels-warm.txt"
+
+
+def _sources_key() -> str:
+    """A digest of every flight-software and world source, this Python and this numba: what the kernels' cache
+    stamps depend on (a superset: any change to either package forgets the warm cache)."""
+    h = hashlib.sha256(f"{sys.version}|{metadata.version('numba')}|{os.environ.get('NUMBA_CACHE_DIR', '')}".encode())
+    for pkg in ("autopilot", "sitl"):
+        for f in sorted((_ROOT / pkg).rglob("*.py")):
+            h.update(f.relative_to(_ROOT).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def kernels_cached() -> bool:
     """True when the flight kernel's cache index has an entry for the current sources (numba drops an index whose
     source stamp differs, autopilot/compiled_cache.py); True too when this numba keeps its cache otherwise (no
-    notice is better than a wrong one)."""
+    notice is better than a wrong one). A cache found warm is remembered with a digest of the sources
+    (_sources_key, ~10 ms), so a later check of the same sources needs neither numba nor the kernels' modules
+    (their import is ~0.3 s of `sitl campaign`'s start, in the process that only hands out the flights)."""
+    marker = _warm_marker()
+    try:
+        key = _sources_key()
+    except (OSError, metadata.PackageNotFoundError):
+        key = None
+    try:
+        if key is not None and marker.read_text(encoding="ascii").strip() == key:
+            return True
+    except (OSError, ValueError):
+        pass
+    warm = _kernels_cached_by_numba()
+    if warm and key is not None:
+        try:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.write_text(key + "\n", encoding="ascii")
+        except OSError:
+            pass  # (a read-only install: the check stays numba's)
+    return warm
+
+
+def _kernels_cached_by_numba() -> bool:
     try:
         from sitl.dynamics.stretch_kernel import fly_stretch
 

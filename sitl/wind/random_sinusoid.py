@@ -63,7 +63,14 @@ class RandomSinusoid(Component):
         self._signs = np.zeros(0)
         self._i = 0
         self._cur: tuple | None = None
-        self._extend()
+        # the first block is drawn when the wind is first asked for (_cover): the same draws in the same order
+        # (only _extend draws from _rng), and building a scenario to check it (sitl campaign, before any worker
+        # starts) needs no compiled code
+
+    def _cover(self, tau: float) -> None:
+        """The schedule drawn past tau (more intervals drawn never change a value)."""
+        while len(self._omegas) == 0 or self._starts[-1] <= tau:
+            self._extend()
 
     def _extend(self) -> None:
         """BLOCK more intervals (eq. 7-9): lengths, amplitudes, signs and whole numbers of half-waves, drawn in
@@ -89,18 +96,15 @@ class RandomSinusoid(Component):
 
     def schedule(self, until_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(interval starts, amplitudes A_k (k, 3) as drawn, signs s_k, Omega_k) covering [0, until_s)."""
-        while self._starts[-1] <= until_s:
-            self._extend()
+        self._cover(until_s)
         k = int(np.searchsorted(self._starts, until_s, side="right"))
         return (self._starts[:k].copy(), self._raw[:k].copy(), self._signs[:k].copy(), self._omegas[:k].copy())
 
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         cur = self._cur  # (t_k, t_k+1, Omega_k, s_k A_k) of the interval used last, as floats
         if cur is None or not (cur[0] <= tau < cur[1]):
+            self._cover(tau)
             starts = self._starts
-            while starts[-1] <= tau:
-                self._extend()
-                starts = self._starts
             i = self._i = int(np.searchsorted(starts, tau, side="right")) - 1
             cur = self._cur = (starts[i].item(), starts[i + 1].item(), self._omegas[i].item(), self._amps[i].tolist())
         t0, _, omega, a = cur
@@ -125,9 +129,7 @@ class RandomSinusoid(Component):
             return np.zeros((max(n, 0), 3))
         t_last = (k0 + n - 1) * dt_s
         # (the schedule drawn past the last tau: more intervals drawn never change a value)
-        tau_last = t_last if mode == 2 else t_last - t_off
-        while self._starts[-1] <= tau_last:
-            self._extend()
+        self._cover(t_last if mode == 2 else t_last - t_off)
         mean, lo, hi = self._bounds
         out = np.empty((n, 3))
         self._i = sinusoid_steps(k0, n, dt_s, mode, t_off, lo_t, hi_t, self._starts, self._omegas, self._amps, mean,
@@ -139,8 +141,7 @@ class RandomSinusoid(Component):
 
         if len(tau) == 0:
             return np.zeros((0, 3))
-        while self._starts[-1] <= tau.max():
-            self._extend()
+        self._cover(tau.max())
         mean, lo, hi = self._bounds
         out = np.empty((len(tau), 3))
         self._i = sinusoid_series(np.ascontiguousarray(tau, dtype=np.float64), self._starts, self._omegas,
