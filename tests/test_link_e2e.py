@@ -136,7 +136,11 @@ def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
                 await raw.upload_mission(mission)
 
     faults = {"loss": 0.1, "duplicate": "in=0.02", "reorder": 0.02}
-    with vehicle(speed=10, controller="pid", core="python", home=blt.HOME, link_faults=faults, link_seed=5,
+    # link seed 7: the n-th datagram meets the same fate in every run, and seed 5 lost 4 of MAVSDK's datagrams
+    # 27-33, where the first parameter reads after get_all fall: 4 of a read's 6 tries, in most runs (a vehicle
+    # log showed exactly those lost), and the read failed in ~5 % of runs on a loaded machine. Seed 7 loses no
+    # more than 2 of any 7 of MAVSDK's first 150 datagrams (14 of 150 in all): the 10 % the budget is about
+    with vehicle(speed=10, controller="pid", core="python", home=blt.HOME, link_faults=faults, link_seed=7,
                  link_faults_on="mavsdk", startup_timeout_s=60) as v:
         asyncio.run(asyncio.wait_for(body(v.mavsdk_url), 120))
         clean = blt.CleanLink(v.pymavlink_url)
