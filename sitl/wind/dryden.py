@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from autopilot.types import RefSample, Vec3
-from sitl.wind.models import ZERO, Component, _copy_rng
+from sitl.wind.models import ZERO, Component, copy_rng
 from sitl.wind.window import Window
 
 FT_M = 0.3048
@@ -113,7 +113,7 @@ class Dryden(Component):
         self.reset()
 
     def reset(self) -> None:
-        self._rng = _copy_rng(self._seed_rng)
+        self._rng = copy_rng(self._seed_rng)
         self._normals: list[float] = []
         self._ni = 0
         self._k = -1  # grid index of the held state (-1: not started)

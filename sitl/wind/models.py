@@ -72,7 +72,7 @@ class Constant(Component):
 
     def __init__(self, velocity_mps: Vec3, window: Window | None = None) -> None:
         super().__init__("constant", window)
-        self.v = _vec(velocity_mps)
+        self.v = vec3(velocity_mps)
 
     def _at(self, tau: float, duration: float, pos_m: Vec3, stage: RefSample) -> Vec3:
         return self.v
@@ -91,8 +91,8 @@ class Sinusoid(Component):
     def __init__(self, mean_mps: Vec3, amplitude_mps: Vec3, frequency_hz: float, phase_rad: float = 0.0,
                  window: Window | None = None) -> None:
         super().__init__("sinusoid", window)
-        self.mean = _vec(mean_mps)
-        self.amp = _vec(amplitude_mps)
+        self.mean = vec3(mean_mps)
+        self.amp = vec3(amplitude_mps)
         self.omega = TWO_PI * float(frequency_hz)
         self.phase = float(phase_rad)
 
@@ -120,7 +120,7 @@ class Pulse(Component):
     def __init__(self, velocity_mps: Vec3, duty: float | None = None, t0_s: float = 0.0,
                  tf_s: float = math.inf, window: Window | None = None) -> None:
         super().__init__("pulse", window)
-        self.v = _vec(velocity_mps)
+        self.v = vec3(velocity_mps)
         self.duty = duty
         self.t0 = float(t0_s)
         self.tf = float(tf_s)
@@ -160,7 +160,7 @@ class Step(Component):
     def __init__(self, velocity_mps: Vec3, t0_s: float = 0.0, duty: float | None = None,
                  window: Window | None = None) -> None:
         super().__init__("step", window)
-        self.v = _vec(velocity_mps)
+        self.v = vec3(velocity_mps)
         self.t0 = float(t0_s)
         self.duty = duty
 
@@ -218,7 +218,7 @@ class Fourier(Component):
     def __init__(self, velocity_mps: Vec3, period_s: float, duty: float, harmonics: int = 25,
                  window: Window | None = None) -> None:
         super().__init__("fourier", window)
-        self.v = _vec(velocity_mps)
+        self.v = vec3(velocity_mps)
         self.period = float(period_s)
         self.duty_frac = float(duty)
         self.harmonics = int(harmonics)
@@ -259,7 +259,7 @@ class OneMinusCosine(Component):
     def __init__(self, amplitude_mps: Vec3, length_s: float, t0_s: float = 0.0, hold_s: float | None = None,
                  window: Window | None = None) -> None:
         super().__init__("one-minus-cosine", window)
-        self.v = _vec(amplitude_mps)
+        self.v = vec3(amplitude_mps)
         self.length = float(length_s)
         self.t0 = float(t0_s)
         self.hold = math.inf if hold_s is None else float(hold_s)
@@ -360,7 +360,8 @@ class Scenario:
         return f"Scenario({self.name!r}, seed={self.seed}, [{parts}])"
 
 
-def _vec(v) -> Vec3:
+def vec3(v) -> Vec3:
+    """Three numbers as a float 3-tuple (the components' parameters; shared by the wind modules)."""
     x, y, z = v
     return (float(x), float(y), float(z))
 
@@ -368,7 +369,7 @@ def _vec(v) -> Vec3:
 _SEED0 = np.random.SeedSequence(0)  # (seeds the copy's bit generator before its state is replaced: no OS entropy)
 
 
-def _copy_rng(rng: np.random.Generator) -> np.random.Generator:
+def copy_rng(rng: np.random.Generator) -> np.random.Generator:
     """An independent Generator in the same state (so reset() replays the same draws)."""
     g = np.random.Generator(type(rng.bit_generator)(_SEED0))
     g.bit_generator.state = rng.bit_generator.state

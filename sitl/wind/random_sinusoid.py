@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from autopilot.types import RefSample, Vec3
-from sitl.wind.models import Component, _copy_rng, _vec
+from sitl.wind.models import Component, copy_rng, vec3
 from sitl.wind.window import Window
 
 
@@ -40,9 +40,9 @@ class RandomSinusoid(Component):
                  frequency_hz: tuple[float, float] = (0.05, 0.5),
                  clip_mps: tuple[tuple[float, float], ...] | None = None, window: Window | None = None) -> None:
         super().__init__("random-sinusoid", window)
-        self.mean = _vec(mean_mps)
-        self.amp_mean = _vec(amplitude_mean_mps)
-        self.amp_sigma = _vec(amplitude_sigma_mps)
+        self.mean = vec3(mean_mps)
+        self.amp_mean = vec3(amplitude_mean_mps)
+        self.amp_sigma = vec3(amplitude_sigma_mps)
         self.interval = (float(interval_s[0]), float(interval_s[1]))
         self.freq = (float(frequency_hz[0]), float(frequency_hz[1]))
         self.clip = None if clip_mps is None else tuple((float(lo), float(hi)) for lo, hi in clip_mps)
@@ -53,7 +53,7 @@ class RandomSinusoid(Component):
         self.reset()
 
     def reset(self) -> None:
-        self._rng = _copy_rng(self._seed_rng)
+        self._rng = copy_rng(self._seed_rng)
         # the schedule as arrays (the compiled series reads them as they are): interval starts (k + 1,),
         # Omega_k (k,), s_k A_k (k, 3), A_k as drawn (k, 3), s_k (k,)
         self._starts = np.zeros(1)
