@@ -32,7 +32,7 @@ def _warm_marker() -> Path:
 def _sources_key() -> str:
     """A digest of every flight-software and world source, this Python and this numba: what the kernels' cache
     stamps depend on (a superset: any change to either package forgets the warm cache)."""
-    h = hashlib.sha256(f"{sys.version}|{metadata.version('numba')}|{os.environ.get('NUMBA_CACHE_DIR', '')}".encode())
+    h = hashlib.sha256(f"{sys.version}|{metadata.version('numba')}".encode())  # (the cache dir: _warm_marker's place)
     for pkg in ("autopilot", "sitl"):
         for f in sorted((_ROOT / pkg).rglob("*.py")):
             h.update(f.relative_to(_ROOT).as_posix().encode())
