@@ -25,6 +25,7 @@ from sitl.campaign_store import LOST, CampaignStore, StoreError, aggregate, iden
 
 __all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size"]
 
+SPARE_DEPTH = 2  # batches in flight per worker thread while no seed has been lost (_run_batches)
 BATCHES_PER_WORKER = 4  # default batch size: the pending flights over (workers x this); see docs/scaling.md
 MAX_DEFAULT_BATCH = 16
 
@@ -87,11 +88,13 @@ def _open_client(workers: int, scheduler: str | None):
 
 def _run_batches(client, spec: FlightSpec, batches: list[list[int]], batch_fn: Callable,
                  on_records: Callable[[list[dict]], None], slots: Callable[[], int]) -> None:
-    """Keep one batch per worker thread in flight (`slots()`), hand each one's records over as it returns.
+    """Keep SPARE_DEPTH batches per worker thread in flight (`slots()`), one per thread once a seed has been
+    lost; hand each one's records over as it returns.
 
-    One batch per thread, not all of them at once: a worker that dies then holds only the batch it was
-    flying, and the scheduler cannot count the batches queued behind it as killers. A lost batch is split into
-    single seeds (flown again first); a seed lost a second time is recorded as LOST."""
+    Not all of them at once: a worker that dies then holds only the batch it was flying and the one waiting
+    for it, and the scheduler cannot count the batches queued behind them as killers. A lost batch is split
+    into single seeds (flown again first, one per thread, none waiting); a seed lost a second time is
+    recorded as LOST."""
     from dask.distributed import as_completed
 
     todo = deque(batches)
@@ -100,7 +103,12 @@ def _run_batches(client, spec: FlightSpec, batches: list[list[int]], batch_fn: C
     queue = as_completed()
 
     def fill() -> None:
-        while todo and len(owner) < max(1, slots()):
+        # one batch flying per worker thread and, while no seed has been lost, one more waiting for it: the
+        # next batch starts as the last returns, not after the round trip through the scheduler and this
+        # process (27 ms median, 5-6 % of a worker's time in a 1,000-flight campaign: docs/scaling.md). A
+        # worker that dies fails the batch waiting for it too, so after a loss only one per thread
+        depth = 1 if losses else SPARE_DEPTH
+        while todo and len(owner) < depth * max(1, slots()):
             seeds = todo.popleft()
             fut = client.submit(batch_fn, spec, seeds, pure=False)
             owner[fut] = seeds

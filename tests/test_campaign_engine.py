@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import cloudpickle
 import pytest
@@ -21,10 +22,30 @@ from sitl.campaign_store import CampaignStore, identity
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the faulty task below runs in worker processes
 
 
+def _in_flight(want: int, timeout_s: float) -> int:
+    """The campaign's tasks the scheduler counts as processing, polled until `want` or the timeout."""
+    from distributed import get_client
+
+    client = get_client()
+    end = time.monotonic() + timeout_s
+    while True:
+        n = sum(len(v) for v in client.processing().values())
+        if n >= want or time.monotonic() > end:
+            return n
+        time.sleep(0.05)
+
+
 def faulty_batch(spec, seeds):
-    """The real batch, except that seed 2's flight raises and seed 3's kills its worker process."""
+    """The real batch, except that seed 2's flight raises and seed 3's kills its worker process. The batch
+    [1, 2] and the single [4] note beside the plan how many batches were in flight as they started (the
+    spare waiting behind the first; none after a loss)."""
     if 3 in seeds:
         os._exit(17)
+    note = Path(spec.plan).with_name(f"in-flight-{seeds[0]}.txt")
+    if (1 in seeds and not note.exists()) or seeds == [4]:  # ([1, 2] flown again waits for nothing)
+        seen = _in_flight(2, 10.0) if 1 in seeds else _in_flight(1, 0.0)
+        with open(note, "a") as f:
+            f.write(f"{seen}\n")
 
     def fly(spec, seed):
         if seed == 2:
@@ -41,6 +62,11 @@ def test_failed_flight_and_dead_worker_are_recorded_then_resumed(tmp_path):
                        batch_fn=faulty_batch)
     # batch [1, 2]: 2 raised, 1 flew; batch [3, 4] died, was re-flown seed by seed: 3 died again, 4 flew
     assert [m["seed"] for m in res["runs"]] == [1, 4]
+    # [3, 4] waited on the worker behind [1, 2]; after the loss the singles flew one at a time. ([1, 2] may
+    # have been flown twice: a worker that dies before this process took the result it held loses it, and
+    # the scheduler computes it again, then with nothing behind it)
+    assert (tmp_path / "in-flight-1.txt").read_text().split() == ["2"]
+    assert (tmp_path / "in-flight-4.txt").read_text().split() == ["1"]
     assert res["failed"] == [{"seed": 2, "type": "RuntimeError", "message": "cannot arm: injected by the test"},
                              {"seed": 3, "type": "WorkerLost", "message": res["failed"][1]["message"]}]
     assert res["aggregate"]["failed"] == 2 and res["aggregate"]["runs"] == 2
