@@ -23,7 +23,7 @@ from pathlib import Path
 from sitl.campaign_batch import FlightSpec, fly_batch, fly_single
 from sitl.campaign_store import LOST, CampaignStore, StoreError, aggregate, identity
 
-__all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size"]
+__all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size", "split_batches"]
 
 SPARE_DEPTH = 2  # batches in flight per worker thread while no seed has been lost (_run_batches)
 BATCHES_PER_WORKER = 4  # default batch size: the pending flights over (workers x this); see docs/scaling.md
@@ -53,6 +53,19 @@ def default_batch_size(pending: int, workers: int) -> int:
     """Enough batches to keep every worker busy to the end and show progress, few enough to pay a batch's
     set-up rarely: pending / (workers x BATCHES_PER_WORKER), at most MAX_DEFAULT_BATCH."""
     return max(1, min(MAX_DEFAULT_BATCH, math.ceil(pending / (max(1, workers) * BATCHES_PER_WORKER))))
+
+
+def split_batches(seeds: list[int], size: int, workers: int, taper: bool = False) -> list[list[int]]:
+    """The seeds in order, in batches of `size`; with `taper`, the last 2 x workers x size seeds in batches of
+    a quarter of that (from size 8), so the workers run out of work within a short batch of each other (a
+    spare waits behind each flying batch: the last ones handed out are not moved to a worker that falls
+    idle)."""
+    if not taper or size < 8:
+        return [seeds[i:i + size] for i in range(0, len(seeds), size)]
+    cut = max(0, len(seeds) - 2 * max(1, workers) * size)
+    small = size // 4
+    return [seeds[i:min(i + size, cut)] for i in range(0, cut, size)] + \
+        [seeds[i:i + small] for i in range(cut, len(seeds), small)]
 
 
 def _wind_spec(wind: str) -> str:
@@ -168,7 +181,7 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
     if todo:
         client, cluster, slots = _open_client(workers, scheduler)
         size = batch_size or default_batch_size(len(todo), max(1, slots()))
-        batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+        batches = split_batches(todo, size, slots(), taper=batch_size is None)
         bar = CampaignProgress(len(seeds), len(seeds) - len(todo)) if progress is not False else None
 
         def on_records(records: list[dict]) -> None:
@@ -201,7 +214,8 @@ def add_campaign_subparser(subparsers):
     p.add_argument("--out", required=True, metavar="DIR")
     p.add_argument("--batch-size", type=int, default=None, metavar="B",
                    help="seeds per task, flown in one worker process (default: pending flights / "
-                        f"(workers x {BATCHES_PER_WORKER}), at most {MAX_DEFAULT_BATCH})")
+                        f"(workers x {BATCHES_PER_WORKER}), at most {MAX_DEFAULT_BATCH}; the last 2 x workers batches' "
+                        "seeds in quarter batches)")
     p.add_argument("--resume", action="store_true",
                    help="continue the campaign recorded in --out DIR/runs.jsonl: fly only the seeds not recorded")
     p.add_argument("--sensors", default="ideal", choices=["ideal", "realistic"],

@@ -10,7 +10,7 @@ import sys
 import pytest
 from campaign_helpers import write_short_plan
 
-from sitl.campaign import fly_one
+from sitl.campaign import fly_one, split_batches
 from sitl.campaign_batch import FlightSpec, deterministic_view
 from sitl.campaign_store import CampaignStore, identity
 
@@ -73,3 +73,19 @@ def test_campaign_refuses_to_resume_another_campaign(tmp_path):
     (out / "runs.jsonl").write_text("not json\n")
     _one_line_error(campaign(str(plan), "--resume", "--out", str(out), timeout=60), "line 1")
 
+
+
+@pytest.mark.parametrize(("n", "size", "workers"), [(1000, 16, 2), (100, 8, 3), (37, 16, 2), (40, 5, 2), (1, 16, 1)])
+def test_batches_take_every_seed_once_in_order_and_taper_at_the_end(n, size, workers):
+    seeds = list(range(7, 7 + n))
+    plain = split_batches(seeds, size, workers)
+    tapered = split_batches(seeds, size, workers, taper=True)
+    for batches in (plain, tapered):
+        assert [s for b in batches for s in b] == seeds and all(batches)
+    assert all(len(b) == size for b in plain[:-1])
+    if size < 8:  # (too small to quarter)
+        assert tapered == plain
+        return
+    tail = tapered[-(2 * workers * 4):] if n >= 2 * workers * size else tapered
+    assert all(len(b) <= size // 4 for b in tail)  # the last 2 x workers batches' seeds, in quarters
+    assert all(len(b) <= size for b in tapered)
