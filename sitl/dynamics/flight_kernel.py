@@ -101,6 +101,9 @@ from sitl.sensors.ideal import SensorModel
 from sitl.sensors.suite import SensorSuite
 
 
+_WARMED: set[str] = set()  # what FlightKernel._warm has loaded in this process ("kernel", "sensing")
+
+
 class FlightKernel:
     """The per-simulation buffers and the Python side of a stretch (Simulation.step's `--core numba` path)."""
 
@@ -140,7 +143,12 @@ class FlightKernel:
         self._dirty = True
 
     def _warm(self) -> None:
-        """Load the kernel from numba's disk cache now (start-up), not in the first stretch of the flight."""
+        """Load the kernel from numba's disk cache now (start-up), not in the first stretch of the flight: once
+        per process (the next simulations' calls find it loaded; a campaign worker flies many)."""
+        what = "sensing" if self.sensing else "kernel"
+        if what in _WARMED:
+            return
+        _WARMED.update(("kernel", what))
         sim = self.sim
         fly_stretch(0, 0, sim.dt_s, sim.ctrl_div, sim.sample_div, sim.dt_s, 0, np.zeros(17), np.zeros(11),
                     np.zeros(20), self.clock, np.zeros(C.PP_N), self.ps, np.zeros(C.EL_N), self.ctl, self.rd,
