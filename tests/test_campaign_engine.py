@@ -90,12 +90,15 @@ def _view(summary: dict) -> dict:
     return {**summary, "runs": [deterministic_view(m) for m in summary["runs"]]}
 
 
+KILL_RUNS = 40  # the killed campaign's flights: enough left to fly when the first is recorded
+
+
 @pytest.mark.slow
 def test_killed_campaign_resumes_to_the_uninterrupted_result(tmp_path):
     plan = str(write_short_plan(tmp_path / "short.plan"))
     out = tmp_path / "out"
     args = [sys.executable, "-m", "sitl.cli", "campaign", plan, "--wind", "table3", "--controller", "pid",
-            "--runs", "4", "--workers", "1", "--batch-size", "1", "--out", str(out)]
+            "--runs", str(KILL_RUNS), "--workers", "1", "--batch-size", "1", "--out", str(out)]
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     runs = out / "runs.jsonl"
     try:
@@ -103,7 +106,7 @@ def test_killed_campaign_resumes_to_the_uninterrupted_result(tmp_path):
         while time.monotonic() < deadline and proc.poll() is None:
             if runs.is_file() and len(runs.read_bytes().splitlines()) >= 2:  # identity + one flight
                 break
-            time.sleep(0.05)
+            time.sleep(0.01)
         assert proc.poll() is None, "the campaign ended before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)  # the command and its dask worker processes
         proc.wait(timeout=30)
@@ -113,17 +116,19 @@ def test_killed_campaign_resumes_to_the_uninterrupted_result(tmp_path):
             proc.wait(timeout=30)
     assert not (out / "campaign.json").exists()
     recorded = [json.loads(x)["seed"] for x in runs.read_text().splitlines()[1:] if x.endswith("}")]
-    # the kill fell mid-campaign (the wait above may time out, or all four may be flown first): some seeds
-    # recorded, some left, so that --resume below has both kinds to handle
-    assert 0 < len(recorded) < 4, recorded
+    # the kill fell mid-campaign (the wait above may time out, or every seed may be flown first: a short
+    # flight takes ~7 ms, and a worker flies its batches back to back): some seeds recorded, some left, so
+    # that --resume below has both kinds to handle
+    assert 0 < len(recorded) < KILL_RUNS, recorded
     with open(runs, "a") as f:  # a write cut by the kill
-        f.write('{"seed": 4, "metr')
+        f.write(f'{{"seed": {KILL_RUNS}, "metr')
     r = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stderr
     got = json.loads((out / "campaign.json").read_text())
-    assert _view(got) == _view(_reference(plan, [1, 2, 3, 4]))
+    seeds = list(range(1, KILL_RUNS + 1))
+    assert _view(got) == _view(_reference(plan, seeds))
     lines = runs.read_text().splitlines()
-    assert sorted(json.loads(x)["seed"] for x in lines[1:]) == [1, 2, 3, 4]  # each seed once, partial line gone
+    assert sorted(json.loads(x)["seed"] for x in lines[1:]) == seeds  # each seed once, partial line gone
 
 
 def test_store_resume_keeps_records_and_refuses_other_campaigns(tmp_path):
