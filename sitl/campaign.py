@@ -180,8 +180,9 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
     todo = store.pending(seeds)
     if todo:
         client, cluster, slots = _open_client(workers, scheduler)
-        size = batch_size or default_batch_size(len(todo), max(1, slots()))
-        batches = split_batches(todo, size, slots(), taper=batch_size is None)
+        n_slots = max(1, slots())  # (an existing cluster's: asked of its scheduler)
+        size = batch_size or default_batch_size(len(todo), n_slots)
+        batches = split_batches(todo, size, n_slots, taper=batch_size is None)
         bar = CampaignProgress(len(seeds), len(seeds) - len(todo)) if progress is not False else None
 
         def on_records(records: list[dict]) -> None:

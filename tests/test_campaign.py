@@ -74,7 +74,6 @@ def test_campaign_refuses_to_resume_another_campaign(tmp_path):
     _one_line_error(campaign(str(plan), "--resume", "--out", str(out), timeout=60), "line 1")
 
 
-
 @pytest.mark.parametrize(("n", "size", "workers"), [(1000, 16, 2), (100, 8, 3), (37, 16, 2), (40, 5, 2), (1, 16, 1)])
 def test_batches_take_every_seed_once_in_order_and_taper_at_the_end(n, size, workers):
     seeds = list(range(7, 7 + n))

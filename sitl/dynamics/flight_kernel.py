@@ -100,7 +100,6 @@ from sitl.sensors import compiled as SC
 from sitl.sensors.ideal import SensorModel
 from sitl.sensors.suite import SensorSuite
 
-
 _WARMED: set[str] = set()  # what FlightKernel._warm has loaded in this process ("kernel", "sensing")
 
 
