@@ -62,7 +62,8 @@ def one_process(controller: str, runs: int, core: str | None) -> float:
 
 
 def task_overhead_ms(workers: int, tasks: int) -> float:
-    """Wall ms per task of the engine (one batch per worker thread in flight) for empty batches."""
+    """Wall ms per task of the engine for empty batches (as a campaign runs them: a spare batch waiting behind
+    each worker thread's flying one, sitl/campaign.py SPARE_DEPTH)."""
     from sitl.campaign import _open_client, _run_batches
     from sitl.campaign_batch import FlightSpec, fly_batch
 
