@@ -60,12 +60,11 @@ def split_batches(seeds: list[int], size: int, workers: int, taper: bool = False
     a quarter of that (from size 8), so the workers run out of work within a short batch of each other (a
     spare waits behind each flying batch: the last ones handed out are not moved to a worker that falls
     idle)."""
-    if not taper or size < 8:
-        return [seeds[i:i + size] for i in range(0, len(seeds), size)]
-    cut = max(0, len(seeds) - 2 * max(1, workers) * size)
-    small = size // 4
+    n = len(seeds)
+    cut = max(0, n - 2 * max(1, workers) * size) if taper and size >= 8 else n  # (the tail from here, quartered)
+    small = max(1, size // 4)
     return [seeds[i:min(i + size, cut)] for i in range(0, cut, size)] + \
-        [seeds[i:i + small] for i in range(cut, len(seeds), small)]
+        [seeds[i:i + small] for i in range(cut, n, small)]
 
 
 def _wind_spec(wind: str) -> str:
