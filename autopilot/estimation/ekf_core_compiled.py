@@ -40,8 +40,10 @@ def propagate_nominal(x, gx, gy, gz, ax, ay, az, dt, g):
 @njit(cache=True)
 def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
     """ekf_core.predict_covariance: P <- F P F^T + Q on F's few entries, the same sums in the same order; F P in
-    the workspace (no allocation). Of (F P) F^T only rows 0-8 are computed (rows 9-14 lie below the diagonal
-    where it changes, and the mirror of the upper triangle overwrites them, as in ekf_core)."""
+    the workspace (no allocation), rows 0-8 only (what (F P) F^T reads). Of (F P) F^T only the upper triangle
+    of rows 0-8 is computed: below the diagonal the mirror of the upper triangle overwrites it, as in ekf_core,
+    and rows 9-14 lie below the diagonal where it changes. The entries computed are ekf_core's sums, bit for
+    bit."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     # -R T, R as ekf_core.quat_to_rot
     a00, a01, a02 = -(1 - 2 * (qy * qy + qz * qz)) * T, -(2 * (qx * qy - qw * qz)) * T, -(2 * (qx * qz + qw * qy)) * T
@@ -50,25 +52,37 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
     s37, s38, s46, s48, s56, s57 = fz * T, -fy * T, -fz * T, fx * T, fy * T, -fx * T
     FP = ew[0]
     n = P.shape[0]
-    for j in range(n):
-        for i in range(3):
+    for i in range(3):  # (row by row: each a contiguous loop LLVM vectorises, the same sums)
+        for j in range(n):
             FP[i, j] = P[i, j] + T * P[3 + i, j]
+    for j in range(n):
         FP[3, j] = P[3, j] + s37 * P[7, j] + s38 * P[8, j] + a00 * P[12, j] + a01 * P[13, j] + a02 * P[14, j]
+    for j in range(n):
         FP[4, j] = P[4, j] + s46 * P[6, j] + s48 * P[8, j] + a10 * P[12, j] + a11 * P[13, j] + a12 * P[14, j]
+    for j in range(n):
         FP[5, j] = P[5, j] + s56 * P[6, j] + s57 * P[7, j] + a20 * P[12, j] + a21 * P[13, j] + a22 * P[14, j]
+    for j in range(n):
         FP[6, j] = P[6, j] + a00 * P[9, j] + a01 * P[10, j] + a02 * P[11, j]
+    for j in range(n):
         FP[7, j] = P[7, j] + a10 * P[9, j] + a11 * P[10, j] + a12 * P[11, j]
+    for j in range(n):
         FP[8, j] = P[8, j] + a20 * P[9, j] + a21 * P[10, j] + a22 * P[11, j]
-        for i in range(9, n):
-            FP[i, j] = P[i, j]
-    for r in range(9):
-        for i in range(3):
+    for r in range(9):  # (the upper triangle: what lies below it is the mirror's)
+        for i in range(r, 3):
             P[r, i] = FP[r, i] + T * FP[r, 3 + i]
-        P[r, 3] = FP[r, 3] + s37 * FP[r, 7] + s38 * FP[r, 8] + a00 * FP[r, 12] + a01 * FP[r, 13] + a02 * FP[r, 14]
-        P[r, 4] = FP[r, 4] + s46 * FP[r, 6] + s48 * FP[r, 8] + a10 * FP[r, 12] + a11 * FP[r, 13] + a12 * FP[r, 14]
-        P[r, 5] = FP[r, 5] + s56 * FP[r, 6] + s57 * FP[r, 7] + a20 * FP[r, 12] + a21 * FP[r, 13] + a22 * FP[r, 14]
-        P[r, 6] = FP[r, 6] + a00 * FP[r, 9] + a01 * FP[r, 10] + a02 * FP[r, 11]
-        P[r, 7] = FP[r, 7] + a10 * FP[r, 9] + a11 * FP[r, 10] + a12 * FP[r, 11]
+        if r <= 3:
+            P[r, 3] = FP[r, 3] + s37 * FP[r, 7] + s38 * FP[r, 8] + a00 * FP[r, 12] + a01 * FP[r, 13] \
+                + a02 * FP[r, 14]
+        if r <= 4:
+            P[r, 4] = FP[r, 4] + s46 * FP[r, 6] + s48 * FP[r, 8] + a10 * FP[r, 12] + a11 * FP[r, 13] \
+                + a12 * FP[r, 14]
+        if r <= 5:
+            P[r, 5] = FP[r, 5] + s56 * FP[r, 6] + s57 * FP[r, 7] + a20 * FP[r, 12] + a21 * FP[r, 13] \
+                + a22 * FP[r, 14]
+        if r <= 6:
+            P[r, 6] = FP[r, 6] + a00 * FP[r, 9] + a01 * FP[r, 10] + a02 * FP[r, 11]
+        if r <= 7:
+            P[r, 7] = FP[r, 7] + a10 * FP[r, 9] + a11 * FP[r, 10] + a12 * FP[r, 11]
         P[r, 8] = FP[r, 8] + a20 * FP[r, 9] + a21 * FP[r, 10] + a22 * FP[r, 11]
         for i in range(9, n):
             P[r, i] = FP[r, i]
@@ -92,7 +106,8 @@ def inject(x, dx):
 @njit(cache=True)
 def fuse_direct(x, P, i, innov, r_var, gate, kr):
     """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: row 0 P's column
-    i before the update, row 1 the correction (the workspace's, no allocation). One pass, row by row."""
+    i before the update, row 1 the correction (the workspace's, no allocation). One pass, row by row. (Only the
+    upper triangle, mirrored, took 2.3x as long: the full rows are contiguous and LLVM vectorises them.)"""
     s = P[i, i] + r_var
     ratio = innov * innov / (gate * gate * s)
     if ratio > 1.0:
