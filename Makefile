@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	@$(MAKE) --no-print-directory browser
+	@$(MAKE) --no-print-directory pyc
 	@$(MAKE) --no-print-directory warm
 	touch $(STAMP)
 
@@ -65,7 +66,7 @@ TEST_WORKERS ?= $(shell $(PYTHON) -c 'import os; print((os.cpu_count() or 1) + 1
 test: $(STAMP) pyc
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
-bench: $(STAMP)
+bench: $(STAMP) pyc
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 lint: $(STAMP)
