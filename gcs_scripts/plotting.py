@@ -76,8 +76,16 @@ def write_csv(out_dir: str, name: str, header: list[str], columns: list[Any], fi
 def time_plot(out_dir: str, name: str, title: str, t: np.ndarray, panels: list[tuple[str, list]],
                spans: list[tuple[str, float, float]], files: list[str]) -> None:
     """One figure, one panel per (ylabel, [(values, label, style), ...]), shared time axis."""
-    fig = figure(figsize=(9, 2.3 * len(panels) + 0.6), layout="constrained")
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+    n = len(panels)
+    fig = figure(figsize=(9, 2.3 * n + 0.6))
+    # fixed margins in inches (room for the y label and its ticks, the title and the stage labels, the time axis),
+    # not matplotlib's constrained layout: that lays the figure out by drawing it once more, ~40 % of its cost
+    height = 2.3 * n + 0.6
+    top, bottom, gap = 0.62, 0.5, 0.32
+    panel = (height - top - bottom - gap * (n - 1)) / n
+    fig.subplots_adjust(left=0.95 / 9, right=1 - 0.2 / 9, top=1 - top / height, bottom=bottom / height,
+                        hspace=gap / panel)
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
     for k, (ax, (ylabel, lines)) in enumerate(zip(axes, panels, strict=True)):
         shade(ax, spans)
         for values, label, style in lines:
