@@ -30,7 +30,6 @@ import os
 import platform
 import re
 import shutil
-import signal
 import statistics
 import subprocess
 import sys
@@ -162,19 +161,10 @@ def campaign(controller: str, runs: int, target: float, out: Path, extra: list[s
         " ".join(cmd[3:]).replace(str(ROOT) + "/", "").replace(str(out), "DIR"))
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=20)
-
-
 def cluster(local_out: Path, runs: int = 40) -> None:
     """A scheduler and a two-process worker as separate processes; the campaign's records equal the local one's."""
     from sitl.campaign_batch import deterministic_view
+    from sitl.testing import stop_process_group
 
     work = Path(tempfile.mkdtemp(prefix="must-show-cluster-"))
     sched_file = work / "scheduler.json"
@@ -213,7 +203,7 @@ def cluster(local_out: Path, runs: int = 40) -> None:
             f"engine's seeds 1-{runs}", equal, "dask scheduler + dask worker --nworkers 2; sitl campaign --scheduler")
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop_process_group(p)
         shutil.rmtree(work, ignore_errors=True)
 
 

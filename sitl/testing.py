@@ -181,6 +181,18 @@ def _stop(proc: subprocess.Popen, timeout_s: float) -> int:
     return proc.poll() if proc.poll() is not None else -9
 
 
+def stop_process_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
+    """SIGTERM the whole process group of `proc` (started with start_new_session=True), SIGKILL it if `proc` has
+    not exited after timeout_s; waits for it either way (at most timeout_s after the SIGKILL)."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        if proc.poll() is not None:
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=timeout_s)
+
+
 def _tail(path: Path, lines: int = 15) -> str:
     try:
         text = path.read_text(encoding="utf-8", errors="replace")

@@ -5,8 +5,6 @@ processes on loopback (ports chosen by the scheduler, read back from its schedul
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -16,16 +14,7 @@ from campaign_helpers import write_short_plan
 
 from sitl.campaign import run_campaign
 from sitl.campaign_batch import deterministic_view
-
-
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=20)
+from sitl.testing import stop_process_group
 
 
 @pytest.fixture
@@ -58,7 +47,7 @@ def dask_cluster(tmp_path):
         yield address
     finally:
         for p in reversed(procs):
-            _stop(p)
+            stop_process_group(p)
 
 
 @pytest.mark.slow

@@ -8,7 +8,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -18,6 +17,7 @@ import pytest
 from gcs_scripts.analyze import analyze
 from sitl.log_tools import synthetic_samples
 from sitl.recorder import McapRecorder
+from sitl.testing import stop_process_group
 
 websockets = pytest.importorskip("websockets", reason="the DevTools client needs websockets (pip install -e '.[dev]')")
 
@@ -56,20 +56,6 @@ def report(tmp_path_factory) -> Path:
     rec.close({**meta, "wall_time_s": 0.5})
     analyze(log, str(d / "out"))
     return d / "out" / "index.html"
-
-
-def _stop_group(proc: subprocess.Popen) -> None:
-    """SIGTERM the browser's whole process group, SIGKILL it after 10 s."""
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            return
-        try:
-            proc.wait(timeout=10)
-            return
-        except subprocess.TimeoutExpired:
-            continue
 
 
 async def _inspect(browser_ws: str, url: str, timeout_s: float) -> dict:
@@ -143,7 +129,7 @@ def test_report_page_renders_with_every_image_and_no_console_error(chromium, rep
         assert browser_ws, "chromium did not start its DevTools endpoint"
         result = asyncio.run(_inspect(browser_ws, report.as_uri(), 60.0))
     finally:
-        _stop_group(proc)
+        stop_process_group(proc, 10.0)
     pngs = sorted(p.name for p in report.parent.glob("*.png"))
     assert sorted(src for src, _, _ in result["images"]) == pngs and pngs
     assert all(done and width > 0 for _, done, width in result["images"]), result["images"]
