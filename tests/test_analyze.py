@@ -249,6 +249,21 @@ def test_ground_side_does_not_import_sitl():
     assert subprocess.run([sys.executable, "-c", code], cwd=REPO, timeout=60).returncode == 0
 
 
+def test_analysis_without_numba_gives_the_compiled_passs_metrics(vehicle, tmp_path):
+    """`gcs analyze` in a process of its own computes the metrics with numpy, without importing numba, and they
+    equal, bit for bit, those of the compiled pass (here, with numba loaded, as in a flight's process)."""
+    import autopilot.mission.metrics_compiled  # noqa: F401 (loads numba: compute_metrics takes the compiled pass)
+
+    _, _, log, _, _ = vehicle
+    compiled = analyze(log, str(tmp_path / "c"))["metrics"]
+    code = ("import json, sys; from gcs_scripts.analyze import analyze; "
+            f"r = analyze({log!r}, {str(tmp_path / 'o')!r}); "
+            "print(json.dumps(r['metrics'])); sys.exit(2 if 'numba' in sys.modules else 0)")
+    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert json.loads(run.stdout.strip().splitlines()[-1]) == json.loads(json.dumps(compiled))
+
+
 def test_segments_are_the_runs_of_one_stage_among_the_window_indices():
     """metrics.segments (arrays) against the definition, a run at a time: random stages, windows with gaps."""
     from types import SimpleNamespace

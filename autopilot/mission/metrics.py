@@ -21,6 +21,7 @@ directly, the analysis from the MCAP log), so the numbers agree.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from itertools import chain
 from operator import attrgetter, itemgetter
@@ -123,6 +124,13 @@ def _selector(idx: np.ndarray):
     return idx
 
 
+def _compiled_pass() -> bool:
+    """Whether a one-run window's per-sample arithmetic takes the compiled pass (metrics_compiled): in a process
+    that has numba loaded already (a flight's, a campaign worker's). Elsewhere (`gcs analyze`) numpy computes
+    the same arrays bit for bit (tests/test_analyze.py), without importing numba for them (~0.5-0.9 s)."""
+    return "numba" in sys.modules
+
+
 def segments(s: FlightSeries, idx: np.ndarray) -> list[tuple[str, int, int]]:
     """(stage, first index, index after the last) for the runs of one stage among window indices."""
     if len(idx) == 0:
@@ -144,7 +152,7 @@ def recovery_time(s: FlightSeries, idx: np.ndarray, dev3: np.ndarray, calm_level
     if len(idx) == 0:
         return None
     sel = _selector(idx)
-    if isinstance(sel, slice):  # (one run of samples: compiled, the same numbers)
+    if isinstance(sel, slice) and _compiled_pass():  # (one run of samples: compiled, the same numbers)
         from autopilot.mission.metrics_compiled import row_norms
 
         f = row_norms(s.wind_mps, sel.start, sel.stop)
@@ -183,9 +191,10 @@ def _window(s: FlightSeries, idx: np.ndarray, sel) -> tuple:
     """The window's per-sample arrays: the deviation d (3, N) (the reference height at least 0: the final
     descent's reference goes on below the ground until contact, the plan ends on the ground), the path deviation
     (3, N), the attitude deviation (3, N), the 3-D deviation (N), |u| (N, 4), u1 (N). A window of one run of
-    samples: in one compiled pass (metrics_compiled.window_arrays, the same numbers); else with numpy."""
+    samples: in one compiled pass (metrics_compiled.window_arrays, the same numbers) where numba is loaded
+    (`_compiled_pass`); else with numpy."""
     n = len(idx)
-    if isinstance(sel, slice):
+    if isinstance(sel, slice) and _compiled_pass():
         from autopilot.mission.metrics_compiled import window_arrays
 
         return window_arrays(s.pos_m, s.ref_pos_m, s.heading_rad, s.euler_rad, s.att_sp_rad, s.ref_yaw_rad, s.u,
