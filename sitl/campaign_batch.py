@@ -20,7 +20,6 @@ A record is `{"seed": s, "metrics": {...}}` or, for a flight that raised, `{"see
 
 from __future__ import annotations
 
-import copy
 import gc
 import os
 from collections.abc import Callable
@@ -49,7 +48,7 @@ class FlightSpec:
 
 
 class _Prepared:
-    """What a batch pays once: the parsed plan (deep-copied per flight: a flight may not see another's state)."""
+    """What a batch pays once: the parsed plan (copied per flight: a flight may not see another's state)."""
 
     def __init__(self, spec: FlightSpec) -> None:
         from autopilot.mission.qgc import load_mission
@@ -64,7 +63,7 @@ class _Prepared:
         params = dict(s.params)
         if s.controller == "pid":
             params.setdefault("CTRL_TYPE", 0)  # as `sitl fly` does
-        cfg = SimConfig(mission=copy.deepcopy(self.mission), wind=s.wind, controller=s.controller, seed=seed,
+        cfg = SimConfig(mission=self.mission.copy(), wind=s.wind, controller=s.controller, seed=seed,
                         dt_s=s.dt_s, params=params, mission_name=s.mission_name, sensors=s.sensors)
         if s.core:
             cfg.core = s.core

@@ -123,10 +123,15 @@ class Mission:
     def of_type(self, mission_type: int) -> list[MissionItem]:
         return (self.items, self.fence, self.rally)[mission_type]
 
+    def copy(self) -> Mission:
+        """A copy that shares nothing mutable (the items are frozen: new lists of the same items), as deepcopy's
+        for this class at a fraction of its cost."""
+        return replace(self, items=list(self.items), fence=list(self.fence), rally=list(self.rally),
+                       warnings=list(self.warnings))
+
     def with_type(self, mission_type: int, items: list[MissionItem]) -> Mission:
         """A copy with one of the three lists replaced."""
-        m = replace(self, items=list(self.items), fence=list(self.fence), rally=list(self.rally),
-                    warnings=list(self.warnings))
+        m = self.copy()
         if mission_type == MISSION_TYPE_MISSION:
             m.items = list(items)
         elif mission_type == MISSION_TYPE_FENCE:
