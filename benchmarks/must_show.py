@@ -94,8 +94,8 @@ def rotorpy(seconds: float | None) -> None:
 
 
 def whole_fly() -> None:
-    cmd = [str(ROOT / ".venv" / "bin" / "sitl"), "fly", str(PAPER), "--wind", "table4", "--controller", "pid-mpc",
-           "--quiet", "--metrics"]
+    cmd = [str(Path(sys.executable).with_name("sitl")), "fly", str(PAPER), "--wind", "table4", "--controller",
+           "pid-mpc", "--quiet", "--metrics"]  # (the venv's console script, as a user runs it)
     factors = []
     for _ in range(3):
         with tempfile.TemporaryDirectory() as d:
