@@ -77,10 +77,10 @@ def time_plot(out_dir: str, name: str, title: str, t: np.ndarray, panels: list[t
                spans: list[tuple[str, float, float]], files: list[str]) -> None:
     """One figure, one panel per (ylabel, [(values, label, style), ...]), shared time axis."""
     n = len(panels)
-    fig = figure(figsize=(9, 2.3 * n + 0.6))
+    height = 2.3 * n + 0.6
+    fig = figure(figsize=(9, height))
     # fixed margins in inches (room for the y label and its ticks, the title and the stage labels, the time axis),
     # not matplotlib's constrained layout: that lays the figure out by drawing it once more, ~40 % of its cost
-    height = 2.3 * n + 0.6
     top, bottom, gap = 0.62, 0.5, 0.32
     panel = (height - top - bottom - gap * (n - 1)) / n
     fig.subplots_adjust(left=0.95 / 9, right=1 - 0.2 / 9, top=1 - top / height, bottom=bottom / height,
