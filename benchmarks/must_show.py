@@ -114,6 +114,7 @@ def held_speed() -> None:
     from autopilot.mission.qgc import load_mission
     from sitl.testing import vehicle
 
+    before = os.environ.get("SITL_KEEP_OUTPUT")
     os.environ["SITL_KEEP_OUTPUT"] = "1"  # (the vehicle's output file: its `held NNx` line)
     try:
         with vehicle(speed=50, controller="pid-mpc", home=load_mission(COAST).home, startup_timeout_s=60) as v:
@@ -122,7 +123,10 @@ def held_speed() -> None:
                                timeout=360)
             out = v.output_path
     finally:
-        del os.environ["SITL_KEEP_OUTPUT"]
+        if before is None:
+            del os.environ["SITL_KEEP_OUTPUT"]
+        else:
+            os.environ["SITL_KEEP_OUTPUT"] = before
     time.sleep(0.3)
     text = out.read_text(errors="replace")
     out.unlink(missing_ok=True)
@@ -145,6 +149,10 @@ def campaign(controller: str, runs: int, target: float, out: Path, extra: list[s
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     rates = re.findall(r"([0-9.]+) sim-s/s", r.stderr)
+    if not (out / "campaign.json").is_file():
+        row(f"{runs:,}-flight {controller} campaign", f">= {target:,.0f} sim-s/s",
+            f"exited {r.returncode}: {r.stderr.strip()[-200:]}", False, " ".join(cmd[3:]))
+        return
     data = json.loads((out / "campaign.json").read_text())
     sim_s = sum(m["sim_time_s"] for m in data["runs"])
     rate = float(rates[-1]) if rates else float("nan")
