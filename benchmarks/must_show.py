@@ -94,20 +94,12 @@ def rotorpy(seconds: float | None) -> None:
 
 
 def whole_fly() -> None:
-    cmd = [str(Path(sys.executable).with_name("sitl")), "fly", str(PAPER), "--wind", "table4", "--controller",
-           "pid-mpc", "--quiet", "--metrics"]  # (the venv's console script, as a user runs it)
-    factors = []
-    for _ in range(3):
-        with tempfile.TemporaryDirectory() as d:
-            out = Path(d) / "m.json"
-            t0 = time.perf_counter()
-            subprocess.run([*cmd, str(out)], check=True, cwd=ROOT, capture_output=True)
-            wall = time.perf_counter() - t0
-            sim_s = json.loads(out.read_text())["sim_time_s"]
-        factors.append(sim_s / wall)
+    from bench_speed import process  # (the whole `sitl fly` process: sim s over its wall time)
+
+    factors = [process("pid-mpc", "numba")["process_rtf"] for _ in range(3)]
     best, med = max(factors), statistics.median(factors)
     row("whole `sitl fly` process, Table IV pid-mpc", ">= 30x", f"{best:.1f}x best, {med:.1f}x median of 3",
-        med >= 30, "sitl fly missions/paper_table1.plan --wind table4 --controller pid-mpc (sim s / process wall)")
+        med >= 30, "bench_speed.process: sitl fly missions/paper_table1.plan --wind table4 --controller pid-mpc")
 
 
 def held_speed() -> None:
@@ -172,47 +164,29 @@ def campaign(controller: str, runs: int, target: float, out: Path, extra: list[s
 def cluster(local_out: Path, runs: int = 40) -> None:
     """A scheduler and a two-process worker as separate processes; the campaign's records equal the local one's."""
     from sitl.campaign_batch import deterministic_view
-    from sitl.testing import stop_process_group
+    from sitl.testing import dask_cluster
 
     work = Path(tempfile.mkdtemp(prefix="must-show-cluster-"))
-    sched_file = work / "scheduler.json"
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True, "cwd": work}
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)], **quiet)]
     try:
-        deadline, address = time.monotonic() + 60, None
-        while address is None and time.monotonic() < deadline and procs[0].poll() is None:
-            try:
-                address = json.loads(sched_file.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                time.sleep(0.05)
-        if address is None:
-            row("campaign on an existing Dask cluster", "equal results", "the scheduler did not start", False, "")
-            return
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
-                                       "2", "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
-                                       "--local-directory", str(work)], **quiet))
-        from dask.distributed import Client
-
-        with Client(address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=90)
-        out = work / "out"
-        t0 = time.perf_counter()
-        r = subprocess.run([sys.executable, "-m", "sitl.cli", "campaign", str(PAPER), "--wind", "table3",
-                            "--controller", "pid", "--sensors", "realistic", "--runs", str(runs), "--scheduler",
-                            address, "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
-        wall = time.perf_counter() - t0
-        remote = json.loads((out / "campaign.json").read_text()) if r.returncode == 0 else {"runs": []}
-        local = {m["seed"]: m for m in json.loads((local_out / "campaign.json").read_text())["runs"]}
-        equal = len(remote["runs"]) == runs and all(deterministic_view(m) == deterministic_view(local[m["seed"]])
-                                                    for m in remote["runs"])
-        row("the same campaign on an existing Dask cluster", "equal results",
-            f"{len(remote['runs'])} flights in {wall:.1f} s, {'equal' if equal else 'NOT equal'} to the local "
-            f"engine's seeds 1-{runs}", equal, "dask scheduler + dask worker --nworkers 2; sitl campaign --scheduler")
+        with dask_cluster(work) as address:
+            out = work / "out"
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-m", "sitl.cli", "campaign", str(PAPER), "--wind", "table3",
+                                "--controller", "pid", "--sensors", "realistic", "--runs", str(runs), "--scheduler",
+                                address, "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=600)
+            wall = time.perf_counter() - t0
+            remote = json.loads((out / "campaign.json").read_text()) if r.returncode == 0 else {"runs": []}
+    except RuntimeError as exc:  # (the scheduler did not start)
+        row("the same campaign on an existing Dask cluster", "equal results", str(exc), False, "")
+        return
     finally:
-        for p in reversed(procs):
-            stop_process_group(p)
         shutil.rmtree(work, ignore_errors=True)
+    local = {m["seed"]: m for m in json.loads((local_out / "campaign.json").read_text())["runs"]}
+    equal = len(remote["runs"]) == runs and all(deterministic_view(m) == deterministic_view(local[m["seed"]])
+                                                for m in remote["runs"])
+    row("the same campaign on an existing Dask cluster", "equal results",
+        f"{len(remote['runs'])} flights in {wall:.1f} s, {'equal' if equal else 'NOT equal'} to the local "
+        f"engine's seeds 1-{runs}", equal, "dask scheduler + dask worker --nworkers 2; sitl campaign --scheduler")
 
 
 def suite() -> None:

@@ -25,6 +25,7 @@ Standard library only, so it costs nothing to import (the pytest plugin loads it
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import random
 import shutil
@@ -191,6 +192,39 @@ def stop_process_group(proc: subprocess.Popen, timeout_s: float = 20.0) -> None:
             os.killpg(proc.pid, sig)
         with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(timeout=timeout_s)
+
+
+@contextlib.contextmanager
+def dask_cluster(work: Path, workers: int = 2) -> Iterator[str]:
+    """An existing Dask cluster for `sitl campaign --scheduler`: `dask scheduler` and `dask worker` (`workers`
+    processes, 1 thread each) as processes of their own, on loopback, run in `work` (a folder apart: the
+    campaign must not rely on their cwd). Yields the scheduler's address once every worker has joined; stops
+    them all on exit. RuntimeError if the scheduler does not start within 60 s."""
+    sched_file = work / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True, "cwd": work}
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                               "--port", "0", "--no-dashboard", "--dashboard-address", "127.0.0.1:0",
+                               "--scheduler-file", str(sched_file)], **quiet)]
+    try:
+        deadline, address = time.monotonic() + 60, None
+        while address is None and time.monotonic() < deadline and procs[0].poll() is None:
+            try:  # the scheduler writes its file in more than one step: wait until it parses
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.05)
+        if address is None:
+            raise RuntimeError("the dask scheduler did not start")
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nworkers",
+                                       str(workers), "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard",
+                                       "--local-directory", str(work)], **quiet))
+        from dask.distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(workers, timeout=90)
+        yield address
+    finally:
+        for p in reversed(procs):
+            stop_process_group(p)
 
 
 def _tail(path: Path, lines: int = 15) -> str:

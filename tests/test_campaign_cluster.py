@@ -7,47 +7,22 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import pytest
 from campaign_helpers import write_short_plan
 
 from sitl.campaign import run_campaign
 from sitl.campaign_batch import deterministic_view
-from sitl.testing import stop_process_group
+from sitl.testing import dask_cluster as existing_cluster
 
 
 @pytest.fixture
 def dask_cluster(tmp_path):
     """`dask scheduler` and `dask worker` (2 worker processes, 1 thread each) as their own processes."""
-    sched_file = tmp_path / "scheduler.json"
     work = tmp_path / "workers"  # the workers run elsewhere: the campaign must not rely on its own cwd
     work.mkdir()
-    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                               "--port", "0", "--no-dashboard",
-                               "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file)],
-                              cwd=work, **quiet)]
-    try:
-        deadline = time.monotonic() + 60
-        address = None
-        while address is None and time.monotonic() < deadline and procs[0].poll() is None:
-            try:  # the scheduler writes its file in more than one step: wait until it parses
-                address = json.loads(sched_file.read_text())["address"]
-            except (OSError, ValueError, KeyError):
-                time.sleep(0.05)
-        assert address is not None, "the dask scheduler did not start"
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
-                                       "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1",
-                                       "--no-dashboard", "--local-directory", str(work)], cwd=work, **quiet))
-        from dask.distributed import Client
-
-        with Client(address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=90)
+    with existing_cluster(work) as address:
         yield address
-    finally:
-        for p in reversed(procs):
-            stop_process_group(p)
 
 
 @pytest.mark.slow
