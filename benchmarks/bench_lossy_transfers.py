@@ -30,10 +30,10 @@ sys.path.insert(0, str(ROOT))
 
 from pymavlink import mavutil  # noqa: E402
 
+from sitl.mavlink.final_ack import PROBES as FINAL_ACK_PROBES  # noqa: E402 (the questions after a final ACK)
 from sitl.testing import vehicle  # noqa: E402
 
 MAVSDK_ATTEMPTS = 5  # MavlinkMissionTransferClient::retries: attempts per step (request/send), timeout 0.5 s
-FINAL_ACK_PROBES = 8  # sitl/mavlink/final_ack.py PROBES: the vehicle's questions after a final ACK
 HOME = (-2.2108, -80.9594, 2.0)
 
 
@@ -51,7 +51,9 @@ def download_ceiling(n: int, p_up: float, p_down: float) -> float:
 def final_ack_fail(p_up: float, p_down: float) -> float:
     """The final ACK lost and none of the vehicle's questions (MISSION_REQUEST out -> MAVSDK's answer in -> the
     ACK again out, three datagrams) completing; each question refreshes MAVSDK's timeout, so it spends none of
-    its budget (ambiguous answers after a lost frame, which delay the ACK, are left out: first order)."""
+    its budget (left out, first order: an ambiguous answer after a lost frame, which costs MAVSDK one of its
+    five tries for the vehicle's quiet, and runs of them, which end the upload: docs/links.md, "Quiet after an
+    ambiguous answer")."""
     return p_down * (1.0 - (1.0 - p_up) * (1.0 - p_down) ** 2) ** FINAL_ACK_PROBES
 
 

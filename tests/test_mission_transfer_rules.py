@@ -13,6 +13,10 @@ import time
 import pytest
 from vehicle_fixtures import PyGcs, mavlink, vehicle_starter
 
+from sitl.mavlink.final_ack import PROBE_S, PROBES, QUIET_ACK_S
+
+MAVSDK_TIMEOUT_S = 0.5  # MavlinkMissionTransferClient's DEFAULT_TIMEOUT_S (the timeout_s of a work item)
+
 M = mavlink
 LAT0, LON0 = int(-2.2108e7), int(-80.9594e7)
 
@@ -128,16 +132,18 @@ def test_an_answer_after_a_lost_frame_waits_out_the_senders_timeout_then_gets_th
     """Something of the sender's was lost since its last item: it may have been a next upload's COUNT, so no ACK
     and no question for longer than MAVSDK's 0.5 s timeout; asked again, an answer with nothing lost since the
     previous one is the old upload (a new one would have re-sent its COUNT meanwhile)."""
+    assert MAVSDK_TIMEOUT_S < QUIET_ACK_S < 2 * MAVSDK_TIMEOUT_S  # a new upload re-sends its COUNT; an old one
+    # spends one of its tries, not two
     its = items(3)
     upload(gcs, its)
     lose(gcs)  # e.g. a heartbeat
     probe(gcs, its)
     gcs.send(unsupported(0))
     t0 = time.monotonic()
-    seen = requests_until(gcs, 0.9)
+    seen = requests_until(gcs, MAVSDK_TIMEOUT_S + 0.1)
     assert seen == []  # no ACK, no probe: quiet
     probe(gcs, its, 1.0)
-    assert time.monotonic() - t0 >= 0.9
+    assert time.monotonic() - t0 >= QUIET_ACK_S - 0.02
     gcs.send(unsupported(0))
     ack = gcs.wait("MISSION_ACK", 1.0)
     assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 0)
@@ -210,9 +216,9 @@ def test_a_copy_of_the_last_item_counts_only_after_a_question(gcs):
 def test_no_ack_to_a_sender_that_never_asked(gcs):
     its = items(3)
     upload(gcs, its)  # the sender has its ACK and stays idle: it never answers
-    seen = requests_until(gcs, 2.5)
+    seen = requests_until(gcs, PROBES * PROBE_S + 1.0)
     assert seen and all((m.get_type(), m.seq) == ("MISSION_REQUEST", 2) for m in seen)  # questions only
-    assert len(seen) <= 8
+    assert len(seen) == PROBES
 
 
 def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
@@ -242,6 +248,41 @@ def test_no_stale_ack_reaches_a_next_upload_whose_count_was_lost(gcs):
         gcs.send(rally[s])
     ack = gcs.wait("MISSION_ACK", 1.0)
     assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 2)
+    for mt, n in ((1, len(fence)), (2, len(rally))):
+        gcs.send(M.MAVLink_mission_request_list_message(1, 1, mt))
+        c = gcs.wait("MISSION_COUNT", 2.0, lambda m, mt=mt: m.mission_type == mt)
+        assert c is not None and c.count == n
+
+
+def test_a_late_copy_of_the_previous_transfers_item_does_not_end_the_next_one(gcs):
+    """A link that duplicates or reorders may deliver the fence's last item again after the rally upload's
+    MISSION_COUNT (seen at 10 % loss, 2 % duplication and reordering): an item of another type than the transfer's,
+    but a copy of the transfer just ended, is ignored; the rally upload goes through (it once ended with
+    INVALID_SEQUENCE)."""
+    fence = items(4)
+    for m in fence:
+        m.mission_type, m.command, m.frame, m.param1 = 1, 5001, 5, 4.0
+    rally = items(3)
+    for m in rally:
+        m.mission_type, m.command = 2, 5100
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(fence), 1))
+    frame = b""
+    for s in range(len(fence)):
+        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 1)
+        frame = bytes(fence[s].pack(gcs.mav))
+        gcs.mav.seq = (gcs.mav.seq + 1) % 256  # pack() alone does not advance it
+        gcs.send_raw(frame)
+    ack = gcs.wait("MISSION_ACK", 1.0)
+    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 1)
+    gcs.send(M.MAVLink_mission_count_message(1, 1, len(rally), 2))
+    assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 0 and m.mission_type == 2)
+    gcs.send_raw(frame)  # the fence's last item once more, late
+    for s in range(len(rally)):
+        if s:
+            assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 2)
+        gcs.send(rally[s])
+    ack = gcs.wait("MISSION_ACK", 1.0, lambda m: m.mission_type == 2)
+    assert ack is not None and ack.type == M.MAV_MISSION_ACCEPTED
     for mt, n in ((1, len(fence)), (2, len(rally))):
         gcs.send(M.MAVLink_mission_request_list_message(1, 1, mt))
         c = gcs.wait("MISSION_COUNT", 2.0, lambda m, mt=mt: m.mission_type == mt)

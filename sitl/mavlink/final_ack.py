@@ -35,11 +35,16 @@ from dataclasses import dataclass, field
 
 from sitl.mavlink.links import mavlink as M
 
-PROBES = 8  # MISSION_REQUESTs for the last item after the final ACK
+PROBES = 12  # MISSION_REQUESTs for the last item after the final ACK
 PROBE_S = 0.24  # between them (each refreshes MAVSDK's 0.5 s timeout, so an old upload never times out meanwhile)
-QUIET_ACK_S = 1.0  # after an ambiguous MAVSDK answer: > its 0.5 s timeout (DEFAULT_TIMEOUT_S) + a round trip
+# MAVSDK's upload counts a try for every 0.5 s (DEFAULT_TIMEOUT_S) without a message that refreshes its timeout and
+# fails at the fifth, and a try spent after its last item is never given back: each silence of the vehicle
+# longer than 0.5 s costs an old upload one try, longer than 1.0 s two
+QUIET_ACK_S = 0.8  # after an ambiguous MAVSDK answer: > its 0.5 s timeout + a round trip (a new upload re-sends its
+# COUNT), < two timeouts (an old upload spends one try, not two)
 QUIET_ITEM_S = 2.0  # after an ambiguous item answer: > QGroundControl's 1.5 s ack timeout (it then re-sends COUNT)
-REACK_WAIT_S = 0.5  # after an ACK sent again: the next question (answers before it are to older questions)
+REACK_WAIT_S = 0.3  # after an ACK sent again, the next question: > PROBE_S (an answer to a question sent before
+# the ACK arrives before it), < MAVSDK's timeout (a lost ACK costs the old upload no try)
 
 
 @dataclass

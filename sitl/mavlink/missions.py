@@ -5,7 +5,8 @@ mission_type. As PX4's MavlinkMissionManager, the vehicle (the receiver) re-requ
 wall-clock timeout (RETRY_S: 0.1 s where PX4 waits 0.25 s, see there; longer when the measured round trip is: MAVSDK
 never resends an item by itself) for as long as the sender is heard, and gives the transfer up after
 PROTOCOL_TIMEOUT_S of silence from it. It advances only on the item it asked for: duplicates, late and reordered
-items are ignored (no extra request either: each one would spend the client's retry budget), except an item older
+items are ignored (no extra request either: each one would spend the client's retry budget; so is a late copy of
+an item of the sender's previous transfer, of another type, within LATE_COPY_S of its end), except an item older
 than the last one stored: the sender answered a stale (reordered) request and went back, and MAVSDK then ignores
 requests beyond the one it expects, so the vehicle asks for the item after the stale one. Every second re-request of
 an item asks for the item before it (a probe): the answer tells that the sender expects the item again, and the
@@ -55,6 +56,7 @@ RETRY_MAX_S = 0.24  # the cap of the round-trip-based timer (two re-requests ins
 # item 0, which has no probe between its re-requests (see tick)
 PROTOCOL_TIMEOUT_S = 5.0  # sender silent this long: the upload is given up (PX4 MAVLINK_MISSION_PROTOCOL_TIMEOUT)
 COUNT_DUPLICATE_S = 0.5  # the same count again this soon after an item is a late copy, not a restart
+LATE_COPY_S = 1.0  # an item of the type of the sender's transfer that ended this recently is a late copy of it
 MAX_ITEMS = 10000
 TYPES = (MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY)
 TYPE_NAMES = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "geofence", MISSION_TYPE_RALLY: "rally points"}
@@ -115,6 +117,7 @@ class MissionService:
         self.s = server
         self.upload: Upload | None = None
         self.finished: Finished | None = None
+        self.ended: tuple | None = None  # (link, sysid, compid, mission_type, count, wall) of the last upload's end
         self.rtt_s = 0.0  # EWMA of request -> item on first requests (the link's round trip)
         self.rerequests = 0
         self.duplicates_ignored = 0
@@ -303,6 +306,11 @@ class MissionService:
         now = self.s.wall()
         mt = int(msg.mission_type)
         if mt != up.mission_type:
+            if self._late_copy(link, msg, mt, now):
+                # a copy of the sender's previous transfer, delivered late (a duplicating or reordering link)
+                # after the COUNT of this one: not an answer of this transfer, and no reason to end it
+                self.duplicates_ignored += 1
+                return
             self.upload = None
             self.uploads_refused += 1
             self._final(up, M.MAV_MISSION_INVALID_SEQUENCE, now, msg)
@@ -335,6 +343,11 @@ class MissionService:
             self._send_request(up, up.count - 1)
         self._finish(msg, up)
 
+    def _late_copy(self, link, msg, mission_type: int, now: float) -> bool:
+        end = self.ended
+        return end is not None and end[:4] == (link, msg.get_srcSystem(), msg.get_srcComponent(), mission_type) \
+            and int(msg.seq) < end[4] and now - end[5] < LATE_COPY_S
+
     def _finish(self, msg, up: Upload) -> None:
         mt = up.mission_type
         try:
@@ -354,6 +367,7 @@ class MissionService:
             self.s.send_all(self.mission_current_msg())
 
     def _final(self, up: Upload, result: int, now: float, last_msg) -> None:
+        self.ended = (up.link, up.sysid, up.compid, up.mission_type, up.count, now)
         self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now,
                                  getattr(last_msg, "rx_gaps", None), up.last_requests, {last_msg.get_seq()})
         self.s.send(up.link, self.finished.ack_msg())
