@@ -99,8 +99,10 @@ def test_the_injector_in_testing_vehicle_builds_the_cli_flags():
 def test_parameters_and_fence_and_rally_transfers_through_a_lossy_link():
     """MAVSDK's own retries over 10 % loss each way (+ reordering each way, duplication of what the vehicle
     receives): the whole parameter list, set and read back, then a fence, a rally and two mission uploads back
-    to back (benchmarks/back_to_back_uploads.py runs these over many seeds). Budgets: each step 5+ attempts, so
-    a failure here is < 0.1 %. The vehicle's own frames are not duplicated: a final MISSION_ACK the link delivers
+    to back (benchmarks/back_to_back_uploads.py runs these over many seeds). Budgets: each step 5+ attempts; the
+    rest, after a lost final ACK, is how the vehicle's questions spend MAVSDK's tries (docs/links.md, "Quiet after
+    an ambiguous answer": these uploads over other link seeds, 2 runs in 192 failed before it, 0 in 200 after). The
+    vehicle's own frames are not duplicated: a final MISSION_ACK the link delivers
     twice can reach MAVSDK's next upload, which it ends with PROTOCOL_ERROR whatever the vehicle does
     (docs/links.md, "Back-to-back uploads on a lossy link"; that measured ~2 % of uploads)."""
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
