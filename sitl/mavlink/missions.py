@@ -117,7 +117,7 @@ class MissionService:
         self.s = server
         self.upload: Upload | None = None
         self.finished: Finished | None = None
-        self.ended: tuple | None = None  # (link, sysid, compid, mission_type, count, wall) of the last upload's end
+        self.ended: tuple[Upload, float] | None = None  # the last upload that ended, and the wall time it did
         self.rtt_s = 0.0  # EWMA of request -> item on first requests (the link's round trip)
         self.rerequests = 0
         self.duplicates_ignored = 0
@@ -344,9 +344,12 @@ class MissionService:
         self._finish(msg, up)
 
     def _late_copy(self, link, msg, mission_type: int, now: float) -> bool:
-        end = self.ended
-        return end is not None and end[:4] == (link, msg.get_srcSystem(), msg.get_srcComponent(), mission_type) \
-            and int(msg.seq) < end[4] and now - end[5] < LATE_COPY_S
+        if self.ended is None:
+            return False
+        up, wall = self.ended
+        return up.link is link and (up.sysid, up.compid, up.mission_type) == (
+            msg.get_srcSystem(), msg.get_srcComponent(), mission_type) and int(msg.seq) < up.count \
+            and now - wall < LATE_COPY_S
 
     def _finish(self, msg, up: Upload) -> None:
         mt = up.mission_type
@@ -367,7 +370,7 @@ class MissionService:
             self.s.send_all(self.mission_current_msg())
 
     def _final(self, up: Upload, result: int, now: float, last_msg) -> None:
-        self.ended = (up.link, up.sysid, up.compid, up.mission_type, up.count, now)
+        self.ended = (up, now)
         self.finished = Finished(up.link, up.sysid, up.compid, up.mission_type, up.count, result, now,
                                  getattr(last_msg, "rx_gaps", None), up.last_requests, {last_msg.get_seq()})
         self.s.send(up.link, self.finished.ack_msg())
