@@ -265,18 +265,10 @@ def test_a_late_copy_of_the_previous_transfers_item_does_not_end_the_next_one(gc
     rally = items(3)
     for m in rally:
         m.mission_type, m.command = 2, 5100
-    gcs.send(M.MAVLink_mission_count_message(1, 1, len(fence), 1))
-    frame = b""
-    for s in range(len(fence)):
-        assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 1)
-        frame = bytes(fence[s].pack(gcs.mav))
-        gcs.mav.seq = (gcs.mav.seq + 1) % 256  # pack() alone does not advance it
-        gcs.send_raw(frame)
-    ack = gcs.wait("MISSION_ACK", 1.0)
-    assert ack is not None and (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, 1)
+    upload(gcs, fence, 1)
     gcs.send(M.MAVLink_mission_count_message(1, 1, len(rally), 2))
     assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 0 and m.mission_type == 2)
-    gcs.send_raw(frame)  # the fence's last item once more, late
+    gcs.send(fence[-1])  # the fence's last item once more, late
     for s in range(len(rally)):
         if s:
             assert gcs.wait("MISSION_REQUEST_INT", 2.0, lambda m, s=s: m.seq == s and m.mission_type == 2)
