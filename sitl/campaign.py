@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
-from sitl.campaign_batch import FlightSpec, fly_batch, fly_single
+from sitl.campaign_batch import FlightSpec, fly_batch, fly_single, warm_process
 from sitl.campaign_store import LOST, CampaignStore, StoreError, aggregate, identity
 
 __all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size", "split_batches"]
@@ -76,7 +77,39 @@ def _wind_spec(wind: str) -> str:
     return wind
 
 
-def _open_client(workers: int, scheduler: str | None):
+def fork_workers() -> bool:
+    """Whether the local engine forks its workers from this process, warmed first (Linux, unless
+    SITL_CAMPAIGN_FORK=0), instead of starting each as a fresh interpreter (dask's default, "spawn"; macOS's
+    system libraries are not safe to use after a fork)."""
+    return sys.platform.startswith("linux") and os.environ.get("SITL_CAMPAIGN_FORK", "1") == "1"
+
+
+_fork_hook = False
+
+
+def _fresh_offload_after_fork() -> None:
+    """Once per process: a forked child gets a new dask offload thread pool. The parent's pool (one thread,
+    started once a scheduler in this process offloaded work: a campaign run before this one) is copied without
+    its thread, and a task handed to it would wait forever."""
+    global _fork_hook
+    if _fork_hook:
+        return
+    _fork_hook = True
+
+    def reset() -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        import distributed.utils as du
+
+        if hasattr(du, "_offload_executor"):
+            du._offload_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="Dask-Offload")
+
+    os.register_at_fork(after_in_child=reset)
+
+
+def _open_client(workers: int, scheduler: str | None, warm: Callable[[], None] | None = None):
+    """(client, local cluster or None, worker threads). `warm()`: what to load into this process before the
+    local engine forks its workers from it (fork_workers)."""
     import dask
     from dask.distributed import Client, LocalCluster
 
@@ -90,7 +123,16 @@ def _open_client(workers: int, scheduler: str | None):
     # The workers' own housekeeping off or slowed: the statistical profiler (a thread walking every stack each
     # 10 ms), the GIL monitor and the 20 ms event-loop tick each take the GIL from the flight; the workers run
     # one long task at a time and nobody reads their profiles (docs/scaling.md: campaigns)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS, **WORKER_ENVIRON}):
+    start = {"distributed.worker.multiprocessing-method": "spawn"}
+    if fork_workers():
+        # the workers as copies of this process once it has flown the first seconds of a flight: numba, the
+        # kernels and the modules are loaded once for all of them (the main process hands out flights and
+        # runs no compiled code after this), and a cold cache is compiled once, not by each worker at once
+        if warm is not None:
+            warm()
+        _fresh_offload_after_fork()
+        start["distributed.worker.multiprocessing-method"] = "fork"
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS, **WORKER_ENVIRON, **start}):
         # no dashboard; the scheduler's own HTTP routes on a free loopback port, not on 8787
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None,
@@ -178,7 +220,7 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
         store.start(ident)
     todo = store.pending(seeds)
     if todo:
-        client, cluster, slots = _open_client(workers, scheduler)
+        client, cluster, slots = _open_client(workers, scheduler, lambda: warm_process(spec, todo[0]))
         n_slots = max(1, slots())  # (an existing cluster's: asked of its scheduler)
         size = batch_size or default_batch_size(len(todo), n_slots)
         batches = split_batches(todo, size, n_slots, taper=batch_size is None)

@@ -56,8 +56,8 @@ class _Prepared:
         self.spec = spec
         self.mission = load_mission(spec.plan)
 
-    def fly(self, seed: int) -> dict:
-        from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless, run_metrics
+    def simulation(self, seed: int):
+        from sitl.sim import SimConfig, Simulation
 
         s = self.spec
         params = dict(s.params)
@@ -67,11 +67,41 @@ class _Prepared:
                         dt_s=s.dt_s, params=params, mission_name=s.mission_name, sensors=s.sensors)
         if s.core:
             cfg.core = s.core
-        sim = Simulation(cfg)
+        return Simulation(cfg)
+
+    def fly(self, seed: int) -> dict:
+        from sitl.sim import SampleCollector, fly_headless, run_metrics
+
+        sim = self.simulation(seed)
         col = SampleCollector()
         sim.sinks.append(col)
         wall = fly_headless(sim)
-        return run_metrics(sim, col, wall, s.mission_name)
+        return run_metrics(sim, col, wall, self.spec.mission_name)
+
+
+WARM_SIM_S = 12.0  # the warm-up flight's length: the pad, the take-off and a cruise leg's first seconds
+
+
+def warm_process(spec: FlightSpec, seed: int) -> None:
+    """Load in this process what a worker's first flight of `spec` loads: the flight software's and the world's
+    modules, numba and the compiled kernels from their disk cache (compiled once when it is cold), the metrics'
+    compiled pass. It flies the first WARM_SIM_S of the flight of `seed` and computes the metrics of those
+    samples, and throws both away; with `--core python` it builds the simulation only (nothing compiled to
+    load). The local engine then forks its workers from this process (campaign.py), so they start with all of
+    it loaded instead of each paying it (~0.6-0.7 s a worker on the development VM). A flight that raises here
+    is left to its worker, which records it."""
+    from sitl.sim import SampleCollector, fly_headless, run_metrics
+
+    try:
+        sim = _Prepared(spec).simulation(seed)
+        if sim.cfg.core != "numba":  # (the reference loop: nothing compiled to load, the modules are)
+            return
+        col = SampleCollector()
+        sim.sinks.append(col)
+        fly_headless(sim, max_sim_s=WARM_SIM_S)
+        run_metrics(sim, col, 1.0, spec.mission_name)
+    except Exception:  # noqa: BLE001 - its worker flies it again and records what it raises
+        pass
 
 
 def error_record(seed: int, exc: BaseException) -> dict:

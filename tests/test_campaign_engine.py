@@ -161,3 +161,38 @@ def test_local_workers_keep_glibcs_own_trim_threshold(monkeypatch):
         client.close()
         cluster.close()
     assert list(got.values()) == [None]
+
+
+def _kernel_loaded() -> bool:
+    """In a worker: whether the flight kernel is loaded already (without importing or loading anything)."""
+    m = sys.modules.get("sitl.dynamics.stretch_kernel")
+    return m is not None and len(m.fly_stretch.overloads) > 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the local engine forks its workers on Linux only")
+def test_local_workers_are_forked_from_the_warmed_process(tmp_path, monkeypatch):
+    """The local engine warms this process (warm_process: the first seconds of a flight) and forks its workers
+    from it, so a worker's first flight finds the kernels loaded; spawned (SITL_CAMPAIGN_FORK=0) a worker is a
+    fresh interpreter that loads them itself."""
+    from sitl.campaign import _open_client
+    from sitl.campaign_batch import warm_process
+
+    spec = FlightSpec(plan=str(write_short_plan(tmp_path / "short.plan")), wind="table3", controller="pid",
+                      sensors="realistic")
+    got = {}
+    for fork in ("1", "0"):
+        monkeypatch.setenv("SITL_CAMPAIGN_FORK", fork)
+        warmed: list[bool] = []
+
+        def warm(warmed=warmed) -> None:
+            warm_process(spec, 1)
+            warmed.append(True)
+
+        client, cluster, _ = _open_client(1, None, warm)
+        try:
+            got[fork] = (list(client.run(_kernel_loaded).values()), warmed)
+        finally:
+            client.close()
+            cluster.close()
+    assert got["1"] == ([True], [True])
+    assert got["0"] == ([False], [])
