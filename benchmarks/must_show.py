@@ -8,9 +8,10 @@
 3. `sitl run --speed 50 --controller pid-mpc` while MAVSDK (`gcs fly`) flies a coastline plan: the factor the
    vehicle says it held on stop (`held NNx`), >= 47.
 4. `sitl campaign` on the embedded local engine, Table III wind, realistic sensing: 400 pid-mpc flights
-   >= 500 sim-s/s and 1,000 pid flights >= 5,000 sim-s/s (the command's own figure, from its first batch; the
-   whole process's wall time beside it); every flight landed; three seeds of each flown again one at a time in
-   this process, their metrics equal to the campaign's records (less the wall-clock fields).
+   >= 500 sim-s/s and 1,000 pid flights >= 5,000 sim-s/s (the command's own figure, counted from when its
+   workers are up; the whole process's figure beside it); every flight landed; three seeds of each flown
+   again one at a time in this process, their metrics equal to the campaign's records (less the wall-clock
+   fields).
 5. The same campaign code on an existing Dask cluster (a `dask scheduler` and a `dask worker` with two
    processes, each its own process): `--scheduler`, its records equal to the local engine's for the same seeds.
 6. With `--suite`: `make test` on a fresh clone (`make venv` first, timed apart), <= 240 s.

@@ -10,6 +10,11 @@ are appended to DIR/runs.jsonl as batches return and summarised in DIR/campaign.
 message) and the campaign goes on; a batch whose worker died is flown again seed by seed, and a seed whose
 worker dies again is recorded as lost. The exit code is 0 when every flight has metrics, 4 otherwise.
 Progress goes to stderr (sitl/campaign_progress.py).
+
+On Linux the LocalCluster's workers are forked from this process after it has flown the first seconds of the
+campaign's first flight (`warm_process`), so numba, the compiled kernels and the modules are loaded once, not
+by every worker (docs/scaling.md, "Fourteenth session"); SITL_CAMPAIGN_FORK=0, or another system, starts
+each worker as a fresh interpreter (dask's "spawn"). An existing cluster's workers are its own.
 """
 
 from __future__ import annotations

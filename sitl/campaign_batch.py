@@ -4,7 +4,8 @@ A flight is a pure function of (plan, wind, controller, sensors, parameters, see
 it but the seed, so a batch is `(spec, [seed, ...])` and its results equal the same seeds flown one at a time
 (tests/test_campaign_batch.py). What the flights of a batch share is paid once per batch: the plan parsed and
 validated, the parameter table; what a worker process shares is paid once per process and kept between batches
-(imports, OSQP, numba's compiled kernels loaded from their disk cache, `--core numba`).
+(imports, OSQP, numba's compiled kernels loaded from their disk cache, `--core numba`; the local engine's
+workers inherit all of it from the main process, which `warm_process` loads before they are forked).
 
 `fly_batch` is the one place that decides how a batch's flights are stepped. Each flight runs through
 `Simulation` / `fly_headless` (the compiled core when `spec.core` selects it and it covers the configuration:
