@@ -254,7 +254,9 @@ def add_campaign_subparser(subparsers):
     p.add_argument("--controller", default="pid-mpc", choices=["pid", "pid-mpc"])
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--first-seed", type=int, default=1)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=2,
+                   help="local worker processes (default 2); on Linux forked from this process once it has "
+                        "loaded the flight kernels (SITL_CAMPAIGN_FORK=0: each started afresh)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler (tcp://host:8786)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--params", metavar="FILE")
