@@ -11,10 +11,11 @@ message) and the campaign goes on; a batch whose worker died is flown again seed
 worker dies again is recorded as lost. The exit code is 0 when every flight has metrics, 4 otherwise.
 Progress goes to stderr (sitl/campaign_progress.py).
 
-On Linux the LocalCluster's workers are forked from this process after it has flown the first seconds of the
-campaign's first flight (`warm_process`), so numba, the compiled kernels and the modules are loaded once, not
-by every worker (docs/scaling.md, "Fourteenth session"); SITL_CAMPAIGN_FORK=0, or another system, starts
-each worker as a fresh interpreter (dask's "spawn"). An existing cluster's workers are its own.
+On Linux, with the kernels in numba's cache, the LocalCluster's workers are forked from this process after it
+has flown the first seconds of the campaign's first flight (`warm_process`), so numba, the compiled kernels and
+the modules are loaded once, not by every worker (docs/scaling.md, "Fourteenth session"). Otherwise
+(SITL_CAMPAIGN_FORK=0, a cold cache, another system) each worker starts as a fresh interpreter (dask's
+"spawn"). An existing cluster's workers are its own.
 """
 
 from __future__ import annotations
@@ -89,6 +90,19 @@ def fork_workers() -> bool:
     return sys.platform.startswith("linux") and os.environ.get("SITL_CAMPAIGN_FORK", "1") == "1"
 
 
+def _forked_start(spec: FlightSpec) -> bool:
+    """Whether run_campaign warms this process and forks the local workers from it (fork_workers): not while
+    the kernels still have to be compiled, which two spawned workers do side by side (a cold 20-flight
+    campaign took 41.6 s spawned, 56.5 s compiling once here and then forking)."""
+    if not fork_workers():
+        return False
+    if (spec.core or os.environ.get("SITL_CORE", "numba")) != "numba":
+        return True
+    from sitl.dynamics.compile_state import kernels_cached
+
+    return kernels_cached()
+
+
 _fork_hook = False
 
 
@@ -113,8 +127,9 @@ def _fresh_offload_after_fork() -> None:
 
 
 def _open_client(workers: int, scheduler: str | None, warm: Callable[[], None] | None = None):
-    """(client, local cluster or None, worker threads). `warm()`: what to load into this process before the
-    local engine forks its workers from it (fork_workers)."""
+    """(client, local cluster or None, worker threads). With `warm` (on a system where fork_workers holds) the
+    local engine calls it, to load what the workers need into this process, and forks the workers from it;
+    without, each worker starts afresh."""
     import dask
     from dask.distributed import Client, LocalCluster
 
@@ -129,12 +144,11 @@ def _open_client(workers: int, scheduler: str | None, warm: Callable[[], None] |
     # 10 ms), the GIL monitor and the 20 ms event-loop tick each take the GIL from the flight; the workers run
     # one long task at a time and nobody reads their profiles (docs/scaling.md: campaigns)
     start = {"distributed.worker.multiprocessing-method": "spawn"}
-    if fork_workers():
+    if warm is not None and fork_workers():
         # the workers as copies of this process once it has flown the first seconds of a flight: numba, the
         # kernels and the modules are loaded once for all of them (the main process hands out flights and
-        # runs no compiled code after this), and a cold cache is compiled once, not by each worker at once
-        if warm is not None:
-            warm()
+        # runs no compiled code after this)
+        warm()
         _fresh_offload_after_fork()
         start["distributed.worker.multiprocessing-method"] = "fork"
     with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS, **WORKER_ENVIRON, **start}):
@@ -225,7 +239,8 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
         store.start(ident)
     todo = store.pending(seeds)
     if todo:
-        client, cluster, slots = _open_client(workers, scheduler, lambda: warm_process(spec, todo[0]))
+        warm = (lambda: warm_process(spec, todo[0])) if not scheduler and _forked_start(spec) else None
+        client, cluster, slots = _open_client(workers, scheduler, warm)
         n_slots = max(1, slots())  # (an existing cluster's: asked of its scheduler)
         size = batch_size or default_batch_size(len(todo), n_slots)
         batches = split_batches(todo, size, n_slots, taper=batch_size is None)
@@ -256,7 +271,7 @@ def add_campaign_subparser(subparsers):
     p.add_argument("--first-seed", type=int, default=1)
     p.add_argument("--workers", type=int, default=2,
                    help="local worker processes (default 2); on Linux forked from this process once it has "
-                        "loaded the flight kernels (SITL_CAMPAIGN_FORK=0: each started afresh)")
+                        "loaded the cached flight kernels (SITL_CAMPAIGN_FORK=0: each started afresh)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler (tcp://host:8786)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     p.add_argument("--params", metavar="FILE")
@@ -291,6 +306,7 @@ def run_campaign_command(args) -> int:
     params = load_params(args)
     from sitl.dynamics.compile_state import notice_if_cold
 
+    # (cold, the local workers are spawned and compile side by side: _forked_start)
     notice_if_cold(args.core or os.environ.get("SITL_CORE", "numba"), "sitl campaign: each worker")
     try:
         result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,

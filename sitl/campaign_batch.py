@@ -85,7 +85,7 @@ WARM_SIM_S = 12.0  # the warm-up flight's length: the pad, the take-off and a cr
 
 def warm_process(spec: FlightSpec, seed: int) -> None:
     """Load in this process what a worker's first flight of `spec` loads: the flight software's and the world's
-    modules, numba and the compiled kernels from their disk cache (compiled once when it is cold), the metrics'
+    modules, numba and the compiled kernels from their disk cache (compiled when it is cold), the metrics'
     compiled pass. It flies the first WARM_SIM_S of the flight of `seed` and computes the metrics of those
     samples, and throws both away; with `--core python` it builds the simulation only (nothing compiled to
     load). The local engine then forks its workers from this process (campaign.py), so they start with all of
