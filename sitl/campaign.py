@@ -143,15 +143,16 @@ def _open_client(workers: int, scheduler: str | None, warm: Callable[[], None] |
     # The workers' own housekeeping off or slowed: the statistical profiler (a thread walking every stack each
     # 10 ms), the GIL monitor and the 20 ms event-loop tick each take the GIL from the flight; the workers run
     # one long task at a time and nobody reads their profiles (docs/scaling.md: campaigns)
-    start = {"distributed.worker.multiprocessing-method": "spawn"}
+    method = "spawn"
     if warm is not None and fork_workers():
         # the workers as copies of this process once it has flown the first seconds of a flight: numba, the
         # kernels and the modules are loaded once for all of them (the main process hands out flights and
         # runs no compiled code after this)
         warm()
         _fresh_offload_after_fork()
-        start["distributed.worker.multiprocessing-method"] = "fork"
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, **QUIET_WORKERS, **WORKER_ENVIRON, **start}):
+        method = "fork"
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.worker.multiprocessing-method":
+                          method, **QUIET_WORKERS, **WORKER_ENVIRON}):
         # no dashboard; the scheduler's own HTTP routes on a free loopback port, not on 8787
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None,
