@@ -5,8 +5,9 @@ per core). docs/scaling.md quotes a run.
 
     python benchmarks/bench_campaign.py [--runs N] [--batches 1,4,16] [--controllers pid:numba,pid-mpc]
 
-A controller may carry the workers' dynamics core (`pid:numba`: the compiled flight core, sitl/dynamics/
-flight_kernel.py, which covers pid with ideal sensing; `pid-mpc`: the default core).
+A controller may carry the workers' dynamics core (`pid:python`: the readable reference loop; `pid:numba` or
+`pid-mpc` alone: the compiled flight core, sitl/dynamics/flight_kernel.py, the default unless SITL_CORE says
+otherwise).
 
 Each campaign is a whole `sitl campaign` process (start-up, LocalCluster, workers' imports included), as a
 user runs it. Only ratios inside one run mean anything on a shared machine: the load average is printed.
@@ -98,7 +99,7 @@ def main() -> int:
     for item in args.controllers.split(","):
         ctrl, _, core = item.partition(":")
         core = core or None
-        name = f"{ctrl} (core {core or 'python'})"
+        name = f"{ctrl} (core {core or os.environ.get('SITL_CORE', 'numba')})"
         one_process(ctrl, 1, core)  # numba: compile or load its cache outside the timings
         base = one_process(ctrl, min(args.runs, 4), core)
         print(f"| {name}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - | - |")
