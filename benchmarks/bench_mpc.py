@@ -52,10 +52,15 @@ def _sim(plan: str, wind: str, seed: int, controller: str, params: dict):
 
 
 def timed_flight(plan: str, wind: str, seed: int, controller: str, solver: int = 0) -> dict:
+    from sitl.dynamics.period import step_periods
     from sitl.sim import SampleCollector, fly_headless, run_metrics
 
     params = {"CTRL_TYPE": 0} if controller == "pid" else {"MPC_QP_SOLVER": solver}
     sim = _sim(plan, wind, seed, controller, params)
+    if getattr(sim._period_step, "__self__", None) is not None:
+        # (the flight kernel's stretches would run the control steps inside one compiled call: each one through
+        # controller.update instead, the per-period loop, the same flight, as loop_flight's)
+        sim._period_step = step_periods
     ctrl = sim.autopilot.controller
     inner = ctrl.update
     step_s: list[float] = []
