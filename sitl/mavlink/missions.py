@@ -112,6 +112,12 @@ def error_code(message: str) -> int:
     return FIELD_ERRORS.get(m.group(1), M.MAV_MISSION_INVALID) if m else M.MAV_MISSION_INVALID
 
 
+def _from_sender(rec, link, msg) -> bool:
+    """Whether msg came over `link` from the sender that `rec` (an Upload or a Finished, or None) records."""
+    return rec is not None and rec.link is link and rec.sysid == msg.get_srcSystem() \
+        and rec.compid == msg.get_srcComponent()
+
+
 class MissionService:
     def __init__(self, server) -> None:
         self.s = server
@@ -209,8 +215,7 @@ class MissionService:
         if not self.s.for_me(msg):
             return
         fin = self.finished
-        if fin is not None and fin.link is link and fin.sysid == msg.get_srcSystem() \
-                and fin.compid == msg.get_srcComponent():
+        if _from_sender(fin, link, msg):
             is_item = t in ("MISSION_ITEM_INT", "MISSION_ITEM")
             if self.upload is None and int(getattr(msg, "mission_type", -1)) == fin.mission_type and (
                     (is_item and int(msg.seq) == fin.count - 1)
@@ -257,8 +262,7 @@ class MissionService:
             self._ack(link, msg, M.MAV_MISSION_UNSUPPORTED, mt)
             return
         up = self.upload
-        same_partner = up is not None and up.link is link and up.sysid == msg.get_srcSystem() \
-            and up.compid == msg.get_srcComponent()
+        same_partner = _from_sender(up, link, msg)
         if up is not None and not same_partner:
             self._ack(link, msg, M.MAV_MISSION_DENIED, mt)  # another ground station is uploading
             return
@@ -300,8 +304,7 @@ class MissionService:
 
     def _item(self, link, msg) -> None:
         up = self.upload
-        if up is None or up.link is not link or up.sysid != msg.get_srcSystem() \
-                or up.compid != msg.get_srcComponent():
+        if not _from_sender(up, link, msg):
             return  # a late duplicate of a finished transfer, or not ours
         now = self.s.wall()
         mt = int(msg.mission_type)
@@ -347,8 +350,7 @@ class MissionService:
         if self.ended is None:
             return False
         up, wall = self.ended
-        return up.link is link and (up.sysid, up.compid, up.mission_type) == (
-            msg.get_srcSystem(), msg.get_srcComponent(), mission_type) and int(msg.seq) < up.count \
+        return _from_sender(up, link, msg) and up.mission_type == mission_type and int(msg.seq) < up.count \
             and now - wall < LATE_COPY_S
 
     def _finish(self, msg, up: Upload) -> None:
