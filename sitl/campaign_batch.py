@@ -9,11 +9,13 @@ workers inherit all of it from the main process, which `warm_process` loads befo
 
 `fly_batch` is the one place that decides how a batch's flights are stepped. Each flight runs through
 `Simulation` / `fly_headless` (the compiled core when `spec.core` selects it and it covers the configuration:
-it falls back by itself otherwise), one after the other: for the same compiled step, stepping the flights in
-lockstep over arrays measured 0.67-0.84x of this on the development CPU (benchmarks/bench_lockstep.py,
-docs/scaling.md), so a batch shares its set-up instead (the plan here; per process the parameter table, the
-wind configuration, the QP's matrices and the loaded kernels). A lockstep driver would take the same
-`(spec, seeds)` and return the same records, so the campaign engine, its store and its tests would not change.
+it falls back by itself otherwise), one after the other, and a batch shares its set-up (the plan here; per
+process the parameter table, the wind configuration, the QP's matrices and the loaded kernels). Stepping
+flights in lockstep pays only where the compiler vectorises the loop over flights: in
+benchmarks/bench_lockstep.py's column layout the flight core's quadrotor step ran 4-6x faster at 256 flights
+and slower at 64 or fewer, with the same bits; the flight core itself is not laid out that way (docs/scaling.md,
+"Fifteenth session"). A lockstep driver would take the same `(spec, seeds)` and return the same records, so
+the campaign engine, its store and its tests would not change.
 
 A record is `{"seed": s, "metrics": {...}}` or, for a flight that raised, `{"seed": s, "error": {"type":
 "ValueError", "message": "first line"}}`: one flight's failure never takes the rest of its batch.
