@@ -82,7 +82,7 @@ def pack_element(el) -> np.ndarray | None:
 
 
 # ---------------------------------------------------------------------------------------------- elementary
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wrap_pi(a):
     b = a + math.pi
     if 0.0 <= b < 2.0 * math.pi:  # (then b % 2 pi is b itself, exactly: no library call)
@@ -90,13 +90,13 @@ def wrap_pi(a):
     return b % (2.0 * math.pi) - math.pi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pow2(x, two):
     """CPython's `x ** 2` (the C library's pow); `two` is 2.0 read from an array (kept a library call)."""
     return math.pow(x, two)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _two_prod(x, y):
     """hi = fl(x y) and the exact error lo (Dekker's product with Veltkamp's split)."""
     hi = x * y
@@ -111,7 +111,7 @@ def _two_prod(x, y):
     return hi, lo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hypot2(x, y):
     """math.hypot(x, y) as CPython computes it (scaled, lossless squares and sums, one correction)."""
     ax, ay = abs(x), abs(y)
@@ -149,7 +149,7 @@ def hypot2(x, y):
     return h / scale
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clamp(v, lim):
     return lim if v > lim else (-lim if v < -lim else v)
 
@@ -181,13 +181,13 @@ def to_geodetic(g, three, e, n, u, out, o):
     out[o + 2] = p / math.cos(lat) - nrad
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _degrees(x):
     return x * (180.0 / math.pi)  # CPython's math.degrees
 
 
 # ---------------------------------------------------------------------------------------------- guidance
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _quintic(el, o, tau, ref, r):
     c0, c1, c2, c3, c4, c5 = el[o], el[o + 1], el[o + 2], el[o + 3], el[o + 4], el[o + 5]
     ref[r] = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
@@ -235,7 +235,7 @@ def element_sample(el, t, two, ref):
 
 
 # ---------------------------------------------------------------------------------------------- mixer
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _desat_gain(v0, v1, v2, v3, f, fmin, fmax):
     k_min = 0.0
     k_max = 0.0
@@ -255,7 +255,7 @@ def _desat_gain(v0, v1, v2, v3, f, fmin, fmax):
     return k_min + k_max
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _desaturate(f, v0, v1, v2, v3, fmin, fmax, reduce_only):
     k = _desat_gain(v0, v1, v2, v3, f, fmin, fmax)
     if reduce_only and k > 0.0:
@@ -271,7 +271,7 @@ def _desaturate(f, v0, v1, v2, v3, fmin, fmax, reduce_only):
     f[3] += k * v3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _max4(a, b, c, d):
     m = a
     if b > m:
@@ -283,7 +283,7 @@ def _max4(a, b, c, d):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _min4(a, b, c, d):
     m = a
     if b < m:
@@ -334,14 +334,14 @@ def mix(pp, u1, u2, u3, u4, f, out):
 
 
 # ---------------------------------------------------------------------------------------------- PID cascade
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _integrate(i, de, lim, sat_pos, sat_neg):
     if (de > 0.0 and sat_pos != 0.0) or (de < 0.0 and sat_neg != 0.0):
         return i
     return _clamp(i + de, lim)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _short(asked, given, at_pos, at_neg, ps, o):
     d = asked - given
     tol = 1e-9 + 1e-6 * abs(asked)

@@ -92,7 +92,7 @@ def predict_covariance(x, P, fx, fy, fz, T, q_acc, q_gyr, q_bg, q_ba, ew):
     _add_process_noise(P, T, q_acc, q_gyr, q_bg, q_ba)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def inject(x, dx):
     """ekf_core.inject: x <- x [+] dx."""
     for i in range(6):
@@ -103,7 +103,7 @@ def inject(x, dx):
     x[6], x[7], x[8], x[9] = _rotate_left(dw, ex, ey, ez, x[6], x[7], x[8], x[9])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fuse_direct(x, P, i, innov, r_var, gate, kr):
     """ekf_core.fuse_direct: scalar update of error-state element i; returns the test ratio. kr: row 0 P's column
     i before the update, row 1 the correction (the workspace's, no allocation). One pass, row by row. (Only the
@@ -126,7 +126,7 @@ def fuse_direct(x, P, i, innov, r_var, gate, kr):
     return ratio
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def heading_innovation(x, mx, my, mz, declination_rad):
     """ekf_core.heading_innovation."""
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -137,7 +137,7 @@ def heading_innovation(x, mx, my, mz, declination_rad):
     return remainder(expected - seen, 2.0 * math.pi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def remainder(x, y):
     """math.remainder (IEEE 754) for finite x and y != 0, as CPython's m_remainder computes it (exact)."""
     absx, absy = abs(x), abs(y)

@@ -24,7 +24,7 @@ N_STATE, N_AUX, N_PARAM = 17, 11, 20
 EULER, RK4 = 0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _deriv(p, vx_, vy_, vz_, qw, qx, qy, qz, wx, wy, wz, u0, u1, u2, u3, omega_r, windx, windy, windz):
     """eq. 2-5: a 13-tuple, [0:3] acceleration, [3:7] quaternion rate, [7:10] body angular acceleration,
     [10:13] Phi (a tuple, not an array: no allocation per step)."""
@@ -52,7 +52,7 @@ def _deriv(p, vx_, vy_, vz_, qw, qx, qy, qz, wx, wy, wz, u0, u1, u2, u3, omega_r
             fx, fy, fz)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip(c, lo, hi):
     return lo if c < lo else (hi if c > hi else c)
 

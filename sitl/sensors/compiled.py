@@ -249,7 +249,7 @@ def _baro(sp, ss, nz, j, t, z, last):
     last[M_BARO], last[M_BARO + 1], last[M_BARO + 2] = t, pres, temp - sp[P_C0_K]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotate_to_body(qw, qx, qy, qz, x, y, z):
     """models.rotate_to_body: R^T v for a body->world quaternion."""
     return ((1 - 2 * (qy * qy + qz * qz)) * x + 2 * (qx * qy + qw * qz) * y + 2 * (qx * qz - qw * qy) * z,
