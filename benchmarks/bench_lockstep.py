@@ -227,13 +227,7 @@ def quad_run_columns(S, A, p, dt, C, wind, wscale, n, T, touched):
         for b in range(B):  # the touchdown (quad_step's level attitude at the yaw), scalar: libm's atan2
             if touched[b] == 0.0:
                 continue
-            qw, qx, qy, qz = qw_[b], qx_[b], qy_[b], qz_[b]
-            yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-            cy, sy = math.cos(yaw * 0.5), math.sin(yaw * 0.5)
-            qw = 1.0 * 1.0 * cy + 0.0 * 0.0 * sy
-            qx = 0.0 * 1.0 * cy - 1.0 * 0.0 * sy
-            qy = 1.0 * 0.0 * cy + 0.0 * 1.0 * sy
-            qz = 1.0 * 1.0 * sy - 0.0 * 0.0 * cy
+            qw, qx, qy, qz = K.level_at_yaw(qw_[b], qx_[b], qy_[b], qz_[b])
             pz_[b] = 0.0
             vx_[b], vy_[b], vz_[b] = 0.0, 0.0, 0.0
             ox_[b], oy_[b], oz_[b] = 0.0, 0.0, 0.0

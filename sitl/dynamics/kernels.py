@@ -57,6 +57,16 @@ def _clip(c, lo, hi):
     return lo if c < lo else (hi if c > hi else c)
 
 
+@njit(cache=True, inline="always")
+def level_at_yaw(qw, qx, qy, qz):
+    """The touchdown's attitude: level at q's yaw, euler_to_quat(0, 0, yaw) as the reference computes it
+    (cr = cp = 1, sr = sp = 0)."""
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    cy, sy = math.cos(yaw * 0.5), math.sin(yaw * 0.5)
+    return (1.0 * 1.0 * cy + 0.0 * 0.0 * sy, 0.0 * 1.0 * cy - 1.0 * 0.0 * sy, 1.0 * 0.0 * cy + 0.0 * 1.0 * sy,
+            1.0 * 1.0 * sy - 0.0 * 0.0 * cy)
+
+
 @njit(cache=True, inline="always")  # (inlined: no reference counting of its arrays per step)
 def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
     """One step of `Quadrotor.step` in place on (s, a)."""
@@ -131,13 +141,7 @@ def quad_step(s, a, p, dt, c0, c1, c2, c3, windx, windy, windz, integrator):
         pz = 0.0
         vx, vy, vz = 0.0, 0.0, 0.0
         ox, oy, oz = 0.0, 0.0, 0.0
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        cy, sy = math.cos(yaw * 0.5), math.sin(yaw * 0.5)
-        # euler_to_quat(0, 0, yaw) as the reference computes it (cr = cp = 1, sr = sp = 0)
-        qw = 1.0 * 1.0 * cy + 0.0 * 0.0 * sy
-        qx = 0.0 * 1.0 * cy - 1.0 * 0.0 * sy
-        qy = 1.0 * 0.0 * cy + 0.0 * 1.0 * sy
-        qz = 1.0 * 1.0 * sy - 0.0 * 0.0 * cy
+        qw, qx, qy, qz = level_at_yaw(qw, qx, qy, qz)
         a[10] = 1.0
     s[0], s[1], s[2], s[3], s[4], s[5] = px, py, pz, vx, vy, vz
     s[6], s[7], s[8], s[9], s[10], s[11], s[12] = qw, qx, qy, qz, ox, oy, oz
