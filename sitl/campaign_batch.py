@@ -12,7 +12,7 @@ workers inherit all of it from the main process, which `warm_process` loads befo
 it falls back by itself otherwise), one after the other, and a batch shares its set-up (the plan here; per
 process the parameter table, the wind configuration, the QP's matrices and the loaded kernels). Stepping
 flights in lockstep pays only where the compiler vectorises the loop over flights: in
-benchmarks/bench_lockstep.py's column layout the flight core's quadrotor step ran 4-6x faster at 256 flights
+benchmarks/bench_lockstep.py's column layout the flight core's quadrotor step ran 3.5-4x faster at 256 flights
 and slower at 64 or fewer, with the same bits; the flight core itself is not laid out that way (docs/scaling.md,
 "Fifteenth session"). A lockstep driver would take the same `(spec, seeds)` and return the same records, so
 the campaign engine, its store and its tests would not change.
