@@ -43,6 +43,7 @@ import numpy as np
 from numba import njit
 
 from sitl.dynamics import kernels as K
+from sitl.sensors import compiled as SC
 
 # airframe (the paper's defaults: sitl/dynamics/quadrotor.py QuadParams), gains of a stiff PD cascade
 M, L, KF, KM, IXX, IYY, IZZ, MU, G, LAG, WMAX = 1.5, 0.25, 1e-5, 1.5e-7, 0.03, 0.03, 0.05, 0.1, 9.81, 0.05, 1000.0
@@ -209,12 +210,7 @@ def quad_run_columns(S, A, p, dt, C, wind, wscale, n, T, touched):
             t0_[b], t1_[b], t2_[b] = ax, ay, az
             touched[b] = 1.0 if touch else 0.0
             n_touch += 1 if touch else 0
-            sx = (1 - 2 * (nqy * nqy + nqz * nqz)) * ax + 2 * (nqx * nqy + nqw * nqz) * ay + \
-                2 * (nqx * nqz - nqw * nqy) * az
-            sy = 2 * (nqx * nqy - nqw * nqz) * ax + (1 - 2 * (nqx * nqx + nqz * nqz)) * ay + \
-                2 * (nqy * nqz + nqw * nqx) * az
-            sz = 2 * (nqx * nqz + nqw * nqy) * ax + 2 * (nqy * nqz - nqw * nqx) * ay + \
-                (1 - 2 * (nqx * nqx + nqy * nqy)) * az
+            sx, sy, sz = SC.rotate_to_body(nqw, nqx, nqy, nqz, ax, ay, az)  # (quad_step's a[3:6], the same sums)
             px_[b], py_[b], pz_[b] = (px, py, pz) if rest else (npx, npy, npz)
             vx_[b], vy_[b], vz_[b] = (0.0, 0.0, 0.0) if rest else (nvx, nvy, nvz)
             qw_[b], qx_[b], qy_[b], qz_[b] = (qw, qx, qy, qz) if rest else (nqw, nqx, nqy, nqz)
@@ -234,9 +230,7 @@ def quad_run_columns(S, A, p, dt, C, wind, wscale, n, T, touched):
             qw_[b], qx_[b], qy_[b], qz_[b] = qw, qx, qy, qz
             on_[b] = 1.0
             ax, ay, az = t0_[b], t1_[b], t2_[b]
-            sx_[b] = (1 - 2 * (qy * qy + qz * qz)) * ax + 2 * (qx * qy + qw * qz) * ay + 2 * (qx * qz - qw * qy) * az
-            sy_[b] = 2 * (qx * qy - qw * qz) * ax + (1 - 2 * (qx * qx + qz * qz)) * ay + 2 * (qy * qz + qw * qx) * az
-            sz_[b] = 2 * (qx * qz + qw * qy) * ax + 2 * (qy * qz - qw * qx) * ay + (1 - 2 * (qx * qx + qy * qy)) * az
+            sx_[b], sy_[b], sz_[b] = SC.rotate_to_body(qw, qx, qy, qz, ax, ay, az)
 
 
 def quad_start(B: int, n: int) -> tuple:
