@@ -1,8 +1,9 @@
-"""The lockstep layouts of benchmarks/bench_lockstep.py end in the same bits as the flights stepped one after the
-other (the benchmark checks it too, but only when `make bench` runs): the reduced step in both lockstep
-layouts, and the column copy of the flight core's own quadrotor step (`kernels.quad_step`, Euler) through a
-rest on the pad, a take-off and a touchdown. If quad_step's arithmetic changes, its column copy has to follow.
-Batch sizes that are no multiple of a vector width, so the loops' remainders run too."""
+"""The column copy of the flight core's own quadrotor step in benchmarks/bench_lockstep.py (`quad_run_columns`:
+`kernels.quad_step`, Euler, over one array per state variable) ends in the same bits as quad_step on each
+flight, through a rest on the pad, a take-off and a touchdown. The benchmark checks this too, and its reduced
+step's layouts as well, but only when `make bench` runs; this test fails as soon as quad_step's arithmetic
+changes and its column copy does not follow. The batch sizes are no multiple of a vector width, so the loops'
+remainders run too."""
 
 from __future__ import annotations
 
@@ -14,19 +15,6 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import bench_lockstep as bl  # noqa: E402
-
-
-@pytest.mark.parametrize("B", [1, 7, 37])
-def test_reduced_step_in_lockstep_equals_sequential_bit_for_bit(B):
-    n = 3000
-    wind = np.sin(np.arange(n) * bl.DT) * 3.0
-    rows = bl.start(B)
-    bl.sequential(rows, wind, n)
-    for fn in (bl.lockstep, bl.lockstep_columns):
-        cols = np.ascontiguousarray(bl.start(B).T)
-        fn(cols, wind, n)
-        assert np.array_equal(rows, cols.T), fn.__name__
-    assert not np.array_equal(rows, bl.start(B))  # (the flights moved)
 
 
 @pytest.mark.parametrize("B", [9, 37])  # (at least one flight of each kind)
