@@ -140,7 +140,6 @@ def lockstep_columns(cols, wind, n):
 
 
 # ---------------------------------------------------------------- part 2: the flight core's quadrotor step
-_deriv = njit(inline="always", error_model="numpy")(K._deriv.py_func)  # (the same arithmetic, inlined)
 
 
 @njit(cache=True, _nrt=False)
@@ -198,7 +197,7 @@ def quad_run_columns(S, A, p, dt, C, wind, wscale, n, T, touched):
             f = wscale[b]
             px, py, pz, vx, vy, vz = px_[b], py_[b], pz_[b], vx_[b], vy_[b], vz_[b]
             qw, qx, qy, qz, ox, oy, oz = qw_[b], qx_[b], qy_[b], qz_[b], ox_[b], oy_[b], oz_[b]
-            d = _deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, wx * f, wy * f, wz * f)
+            d = K._deriv(p, vx, vy, vz, qw, qx, qy, qz, ox, oy, oz, u0, u1, u2, u3, omega_r, wx * f, wy * f, wz * f)
             npx, npy, npz = px + dt * vx, py + dt * vy, pz + dt * vz
             nvx, nvy, nvz = vx + dt * d[0], vy + dt * d[1], vz + dt * d[2]
             nqw, nqx, nqy, nqz = qw + dt * d[3], qx + dt * d[4], qy + dt * d[5], qz + dt * d[6]

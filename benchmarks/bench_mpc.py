@@ -52,15 +52,13 @@ def _sim(plan: str, wind: str, seed: int, controller: str, params: dict):
 
 
 def timed_flight(plan: str, wind: str, seed: int, controller: str, solver: int = 0) -> dict:
-    from sitl.dynamics.period import step_periods
     from sitl.sim import SampleCollector, fly_headless, run_metrics
 
     params = {"CTRL_TYPE": 0} if controller == "pid" else {"MPC_QP_SOLVER": solver}
     sim = _sim(plan, wind, seed, controller, params)
-    if getattr(sim._period_step, "__self__", None) is not None:
-        # (the flight kernel's stretches would run the control steps inside one compiled call: each one through
-        # controller.update instead, the per-period loop, the same flight, as loop_flight's)
-        sim._period_step = step_periods
+    # (the flight kernel's stretches would run the control steps inside one compiled call: each one through
+    # controller.update instead, the per-period loop, the same flight, as loop_flight's)
+    sim.use_period_loop()
     ctrl = sim.autopilot.controller
     inner = ctrl.update
     step_s: list[float] = []
@@ -98,14 +96,13 @@ def timed_flight(plan: str, wind: str, seed: int, controller: str, solver: int =
 def loop_flight(plan: str, wind: str, seed: int, kernel: bool) -> dict:
     """pid-mpc compiled on the numba core, no wrapper: the flight kernel's stretches or the per-period loop."""
     from autopilot.mission.qgc import load_mission
-    from sitl.dynamics.period import step_periods
     from sitl.sim import SampleCollector, SimConfig, Simulation, fly_headless
 
     sim = Simulation(SimConfig(mission=load_mission(plan), wind=wind, controller="pid-mpc", seed=seed,
                                params={"MPC_QP_SOLVER": 1}, core="numba"))
-    fk = getattr(sim._period_step, "__self__", None)
+    fk = sim.flight_kernel
     if not kernel:
-        sim._period_step = step_periods
+        sim.use_period_loop()
     sim.sinks.append(SampleCollector())
     cpu0 = time.process_time()
     wall = fly_headless(sim)
@@ -199,14 +196,13 @@ import time
 from pathlib import Path
 from autopilot.mission.qgc import load_mission
 from sitl.dynamics.flight_kernel import FlightKernel
-from sitl.dynamics.period import step_periods
 from sitl.sim import SimConfig, Simulation, fly_headless
 warm = FlightKernel._warm
 FlightKernel._warm = lambda self: None
 sim = Simulation(SimConfig(mission=load_mission(Path("missions") / "paper_table1.plan"), wind="table4",
                            controller="pid-mpc", params={"MPC_QP_SOLVER": 1}, core="numba"))
-fk = sim._period_step.__self__
-sim._period_step = step_periods
+fk = sim.flight_kernel
+sim.use_period_loop()
 fly_headless(sim, max_sim_s=3.0)  # the per-period loop: dynamics and MPC kernels compiled (or loaded)
 assert sim.autopilot.controller.solve_ms
 t0, c0 = time.perf_counter(), time.process_time()

@@ -90,12 +90,10 @@ def fork_workers() -> bool:
     return sys.platform.startswith("linux") and os.environ.get("SITL_CAMPAIGN_FORK", "1") == "1"
 
 
-def _forked_start(spec: FlightSpec) -> bool:
-    """Whether run_campaign warms this process and forks the local workers from it (fork_workers): not while
-    the kernels still have to be compiled, which two spawned workers do side by side (a cold 20-flight
-    campaign took 41.6 s spawned, 56.5 s compiling once here and then forking)."""
-    if not fork_workers():
-        return False
+def _warm_pays(spec: FlightSpec) -> bool:
+    """Whether run_campaign hands the local engine a warm-up to fork its workers after (_open_client decides,
+    fork_workers): not while the kernels still have to be compiled, which two spawned workers do side by side
+    (a cold 20-flight campaign took 41.6 s spawned, 56.5 s compiling once here and then forking)."""
     if (spec.core or os.environ.get("SITL_CORE", "numba")) != "numba":
         return True
     from sitl.dynamics.compile_state import kernels_cached
@@ -240,7 +238,7 @@ def run_campaign(plan: str, wind: str, controller: str, runs: int, workers: int 
         store.start(ident)
     todo = store.pending(seeds)
     if todo:
-        warm = (lambda: warm_process(spec, todo[0])) if not scheduler and _forked_start(spec) else None
+        warm = (lambda: warm_process(spec, todo[0])) if not scheduler and _warm_pays(spec) else None
         client, cluster, slots = _open_client(workers, scheduler, warm)
         n_slots = max(1, slots())  # (an existing cluster's: asked of its scheduler)
         size = batch_size or default_batch_size(len(todo), n_slots)
@@ -307,7 +305,7 @@ def run_campaign_command(args) -> int:
     params = load_params(args)
     from sitl.dynamics.compile_state import notice_if_cold
 
-    # (cold, the local workers are spawned and compile side by side: _forked_start)
+    # (cold, the local workers are spawned and compile side by side: _warm_pays)
     notice_if_cold(args.core or os.environ.get("SITL_CORE", "numba"), "sitl campaign: each worker")
     try:
         result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,

@@ -109,6 +109,21 @@ class Simulation:
 
             self._period_step = period_stepper(self)
 
+    @property
+    def flight_kernel(self):
+        """The compiled flight kernel that steps this simulation in stretches (sitl/dynamics/flight_kernel.py),
+        or None (the reference loop, or the per-period loop alone)."""
+        return getattr(self._period_step, "__self__", None)
+
+    def use_period_loop(self) -> None:
+        """Step one control period per compiled call (sitl/dynamics/period.py) instead of the flight kernel's
+        stretches: the same flight, every control step through the autopilot's own update (tests and
+        benchmarks compare the two, or time the controller). Nothing changes without a flight kernel."""
+        if self.flight_kernel is not None:
+            from sitl.dynamics.period import step_periods
+
+            self._period_step = step_periods
+
     def _set_rates(self) -> None:
         self.ctrl_div = max(1, int(round(1.0 / (self.params["CTRL_RATE_HZ"] * self.dt_s))))
         self.sample_div = max(1, int(round(1.0 / (SAMPLE_RATE_HZ * self.dt_s))))
@@ -197,7 +212,7 @@ class Simulation:
         change in them), up to the chunk end at or past limit_s (sitl/dynamics/flight_kernel.py). `acts()`:
         whether the caller would act on the state at a chunk end; given, a step of the reference loop ends the
         call at its chunk's end only when it would (else the state it reads stays as it is until the next)."""
-        fk = getattr(self._period_step, "__self__", None)
+        fk = self.flight_kernel
         if fk is None:
             return self.step(chunk)
         fk.step_chunks(self, chunk, limit_s, acts)
@@ -367,7 +382,7 @@ def wait_estimator_ready(sim: Simulation, limit_s: float = 60.0, chunk: int = 10
     chunks of `chunk` steps (it stops at the end of the chunk in which the estimator became ready). With the
     compiled flight core the chunks are not stepped one by one (`FlightKernel.step_until`), the same steps."""
     t_end = sim.t_s + limit_s
-    fk = getattr(sim._period_step, "__self__", None)
+    fk = sim.flight_kernel
     if fk is not None and not sim.estimator.ready:
         # the chunks the loop below would step at most: the fewest n with (k + n chunk) dt >= t_end
         k, dt = sim.step_index, sim.dt_s

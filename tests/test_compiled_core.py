@@ -76,7 +76,7 @@ def test_whole_flight_equals_the_reference_bit_for_bit():
     (sa, ca), (sb, cb) = _flight("python"), _flight("numba")
     assert type(sb.quad) is CompiledQuadrotor and type(sa.quad) is Quadrotor
     assert sb._period_step is not None and sa._period_step is None  # flight_kernel.py stretches
-    assert sb._period_step.__self__.stretches > 0
+    assert sb.flight_kernel.stretches > 0
     assert sa.autopilot.landed and sb.autopilot.landed
     assert len(ca.samples) == len(cb.samples) > 1000
     for x, y in zip(ca.samples, cb.samples, strict=True):

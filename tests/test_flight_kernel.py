@@ -152,7 +152,7 @@ def test_whole_pid_flight_equals_the_reference_bit_for_bit(wind, seed):
     for f in fields(xa):
         a, b = getattr(xa, f.name), getattr(xb, f.name)
         assert a == b if f.name == "stage" else (a.dtype == b.dtype and np.array_equal(a, b)), f.name
-    fk = sb._period_step.__self__
+    fk = sb.flight_kernel
     assert isinstance(fk, FlightKernel) and sa._period_step is None
     assert fk.steps > 0.99 * sb.step_index  # nearly all of the flight ran in compiled stretches
     assert sa.autopilot.landed and sb.autopilot.landed
@@ -171,7 +171,7 @@ def test_compiled_hover_rotor_speed_is_the_one_k_f_gives():
              MissionItem(NAV_LOITER_TIME, param1=60.0, x=DEFAULT_HOME[0], y=DEFAULT_HOME[1], z=5.0),
              MissionItem(NAV_LAND, x=DEFAULT_HOME[0], y=DEFAULT_HOME[1], z=0.0)]
     sim = Simulation(SimConfig(mission=Mission(items), core="numba", controller="pid"))
-    fk = sim._period_step.__self__
+    fk = sim.flight_kernel
     fly_headless(sim, max_sim_s=25.0)
     assert type(sim.autopilot.nav.active[0]) is Hold and fk.stretches > 0
     p = sim.quad.p
@@ -197,7 +197,7 @@ def test_uncovered_configurations_keep_the_per_step_loops(cfg):
     opts = {"controller": "pid", "wind": "table4", **cfg}
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba", **opts))
     step = sim._period_step
-    fk = getattr(step, "__self__", None)
+    fk = sim.flight_kernel
     if isinstance(fk, FlightKernel):  # a configuration that can change in flight: checked at every stretch
         fly_headless(sim, max_sim_s=2.0)
         assert fk.stretches == 0 and sim.t_s >= 2.0
@@ -220,7 +220,7 @@ def test_realtime_pid_mpc_runs_in_the_kernel_between_solves():
         fly_headless(sim, max_sim_s=20.0)
         runs.append((sim, col.samples))
     (sa, xa), (sb, xb) = runs
-    fk = sb._period_step.__self__
+    fk = sb.flight_kernel
     assert sb.autopilot.controller.realtime and fk.steps > 0.9 * sb.step_index
     assert sb.autopilot.controller.solve_stats()["fallbacks"] == 0
     assert sa.events == sb.events and len(xa) == len(xb) > 1500
@@ -245,7 +245,7 @@ def test_flight_with_failsafe_thresholds_and_a_fault_equals_the_reference():
         fly_headless(sim, max_sim_s=25.0)
         runs.append((sim, col.samples))
     (sa, xa), (sb, xb) = runs
-    assert sb._period_step.__self__.stretches > 10
+    assert sb.flight_kernel.stretches > 10
     texts = [e[2] for e in sa.events]
     assert any("battery low" in t for t in texts) and any("Critical failure" in t for t in texts)
     assert sb.quad.thrust_factor == (1.0, 0.6, 1.0, 1.0)
@@ -258,10 +258,10 @@ def test_flight_with_failsafe_thresholds_and_a_fault_equals_the_reference():
 def _mpc_flight(wind: str, seed: int, kernel: bool):
     sim = Simulation(SimConfig(mission=load_mission(ROOT / "missions" / "paper_table1.plan"), core="numba",
                                wind=wind, controller="pid-mpc", seed=seed, params=MPC1))
-    fk = sim._period_step.__self__
+    fk = sim.flight_kernel
     assert isinstance(fk, FlightKernel)
     if not kernel:
-        sim._period_step = step_periods  # the per-period loop: every control step through AdaptivePidMpc.update
+        sim.use_period_loop()  # the per-period loop: every control step through AdaptivePidMpc.update
     col = SampleCollector()
     sim.sinks.append(col)
     fly_headless(sim)
@@ -325,7 +325,7 @@ def test_linked_flight_stops_before_the_data_link_timeout_and_equals_the_referen
             sim.step(int(round(t_end / sim.dt_s)) - sim.step_index)
         runs.append((sim, col.samples))
     (sa, xa), (sb, xb) = runs
-    fk = sb._period_step.__self__
+    fk = sb.flight_kernel
     assert fk.stretches >= 3 and fk.steps > 0.2 * sb.step_index  # the mission legs until the loss (not RTL)
     lost = [e[0] for e in sa.events if e[2] == "data link lost"]
     assert len(lost) == 1 and 11.0 - 2 * sa.dt_s * sa.ctrl_div < lost[0] <= 11.0 + 2 * sa.dt_s * sa.ctrl_div

@@ -365,7 +365,7 @@ def test_whole_table4_flight_on_realistic_sensing_equals_the_reference(controlle
     _assert_same_flight(a, b)
     sa, sb = a[0], b[0]
     assert sa.autopilot.landed and sb.autopilot.landed
-    fk = sb._period_step.__self__
+    fk = sb.flight_kernel
     assert isinstance(fk, FlightKernel) and fk.sensing
     # the control steps with an MPC solve are the reference's (one in div), and so are the pad's first and last
     # tenth of a second (before the first fix; aligned, until the GPS checks pass)
@@ -404,7 +404,7 @@ def test_a_realistic_stretch_allocates_nothing_per_step(controller, monkeypatch)
     finally:
         if not was:
             nrt.memsys_disable_stats()
-    assert sim._period_step.__self__.sensing
+    assert sim.flight_kernel.sensing
     longest = max(n for n, _ in counted)
     assert longest > 2000  # long stretches were flown
     assert len({a for _, a in counted}) == 1, sorted(set(counted))[-5:]
@@ -413,7 +413,7 @@ def test_a_realistic_stretch_allocates_nothing_per_step(controller, monkeypatch)
 def test_short_pid_flight_on_realistic_sensing_equals_the_reference():
     a, b = _flight("python", "pid", 3, max_s=12.0), _flight("numba", "pid", 3, max_s=12.0)
     _assert_same_flight(a, b)
-    fk = b[0]._period_step.__self__
+    fk = b[0].flight_kernel
     assert fk.stretches > 0 and fk.steps > 0.75 * b[0].step_index
 
 
@@ -429,7 +429,7 @@ def test_gps_fault_failing_gps_checks_and_parameters_set_in_flight_equal_the_ref
                       ({"at": (10.0, noises)}, 0.9)):
         a, b = _flight("python", "pid", 1, max_s=25.0, **kw), _flight("numba", "pid", 1, max_s=25.0, **kw)
         _assert_same_flight(a, b)
-        fk = b[0]._period_step.__self__
+        fk = b[0].flight_kernel
         assert fk.steps > share * b[0].step_index
 
 
@@ -444,7 +444,7 @@ def test_failsafe_thresholds_and_a_motor_fault_on_realistic_sensing_equal_the_re
     _assert_same_flight(a, b)
     texts = [e[2] for e in a[0].events]
     assert any("battery low" in t for t in texts) and any("Critical failure" in t for t in texts)
-    assert b[0].quad.thrust_factor == (1.0, 0.6, 1.0, 1.0) and b[0]._period_step.__self__.stretches > 10
+    assert b[0].quad.thrust_factor == (1.0, 0.6, 1.0, 1.0) and b[0].flight_kernel.stretches > 10
 
 
 class _Log:
@@ -487,7 +487,7 @@ def test_headless_telemetry_between_stretches_equals_the_reference():
     names = [f.name for f in fields(la.samples[0]) if f.name != "internals"]
     assert all([getattr(x, n) for n in names] == [getattr(y, n) for n in names]
                for x, y in zip(la.samples, lb.samples, strict=True))
-    assert sb._period_step.__self__.steps > 0.6 * sb.step_index
+    assert sb.flight_kernel.steps > 0.6 * sb.step_index
 
 
 def _log_messages(path) -> dict:
@@ -518,7 +518,7 @@ def test_mcap_log_through_sample_blocks_equals_the_reference(tmp_path):
         rec.close(summary={"done": True})
         logs.append((sim, _log_messages(path)))
     (sa, a), (sb, b) = logs
-    assert sb._period_step.__self__.steps > 0.6 * sb.step_index
+    assert sb.flight_kernel.steps > 0.6 * sb.step_index
     assert set(a) == set(b) and len(a["/truth/state"]) > 1500 and len(a["/estimate/state"]) > 1500
     for topic in a:
         assert a[topic] == b[topic], topic
@@ -536,7 +536,7 @@ def test_disarmed_on_the_pad_and_after_the_auto_disarm_equals_the_reference():
         col = SampleCollector()
         sim.sinks.append(col)
         sim.step(15000)
-        fk = getattr(sim._period_step, "__self__", None)
+        fk = sim.flight_kernel
         pad = (fk.steps if fk is not None else 0, sim.step_index)
         fly_headless(sim)
         before = fk.steps if fk is not None else 0
@@ -582,7 +582,7 @@ def test_alignment_on_the_pad_in_the_kernel_equals_the_reference(seed):
     assert len(ca.samples) == len(cb.samples) > 100
     for x, y in zip(ca.samples, cb.samples, strict=True):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
-    fk = sb._period_step.__self__
+    fk = sb.flight_kernel
     assert fk.steps > 0.8 * sb.step_index and fk.exits[EXIT_SENSING] > 0 and fk.stalls == 0
 
 
@@ -617,4 +617,4 @@ def test_gps_checks_failing_on_the_pad_equal_the_reference():
     assert len(ca.samples) == len(cb.samples)
     for x, y in zip(ca.samples, cb.samples, strict=True):
         assert [getattr(x, n) for n in names] == [getattr(y, n) for n in names]
-    assert sb._period_step.__self__.steps > 0.5 * sb.step_index
+    assert sb.flight_kernel.steps > 0.5 * sb.step_index
