@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sitl.dynamics.compile_state import default_core
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper_table1.plan"
 
@@ -99,7 +101,7 @@ def main() -> int:
     for item in args.controllers.split(","):
         ctrl, _, core = item.partition(":")
         core = core or None
-        name = f"{ctrl} (core {core or os.environ.get('SITL_CORE', 'numba')})"
+        name = f"{ctrl} (core {core or default_core()})"
         one_process(ctrl, 1, core)  # numba: compile or load its cache outside the timings
         base = one_process(ctrl, min(args.runs, 4), core)
         print(f"| {name}, one process, no engine (4 flights) | - | - | - | - | {base:.1f} | - | - | - |")

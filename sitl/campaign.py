@@ -29,6 +29,7 @@ from pathlib import Path
 
 from sitl.campaign_batch import FlightSpec, fly_batch, fly_single, warm_process
 from sitl.campaign_store import LOST, CampaignStore, StoreError, aggregate, identity
+from sitl.dynamics.compile_state import default_core, kernels_cached, notice_if_cold
 
 __all__ = ["aggregate", "fly_one", "run_campaign", "default_batch_size", "split_batches"]
 
@@ -94,10 +95,8 @@ def _warm_pays(spec: FlightSpec) -> bool:
     """Whether run_campaign hands the local engine a warm-up to fork its workers after (_open_client decides,
     fork_workers): not while the kernels still have to be compiled, which two spawned workers do side by side
     (a cold 20-flight campaign took 41.6 s spawned, 56.5 s compiling once here and then forking)."""
-    if (spec.core or os.environ.get("SITL_CORE", "numba")) != "numba":
+    if (spec.core or default_core()) != "numba":
         return True
-    from sitl.dynamics.compile_state import kernels_cached
-
     return kernels_cached()
 
 
@@ -303,10 +302,8 @@ def run_campaign_command(args) -> int:
     if out.exists() and not out.is_dir():
         raise CliError(f"--out {out}: not a directory")
     params = load_params(args)
-    from sitl.dynamics.compile_state import notice_if_cold
-
     # (cold, the local workers are spawned and compile side by side: _warm_pays)
-    notice_if_cold(args.core or os.environ.get("SITL_CORE", "numba"), "sitl campaign: each worker")
+    notice_if_cold(args.core or default_core(), "sitl campaign: each worker")
     try:
         result = run_campaign(args.plan, args.wind, args.controller, args.runs, args.workers, args.scheduler,
                               params, args.first_seed, out=out, batch_size=args.batch_size, resume=args.resume,

@@ -12,7 +12,6 @@ numpy SeedSequence spawned per consumer, and nothing reads the wall clock here.
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -24,6 +23,7 @@ from autopilot.mission.model import Mission
 from autopilot.params import ParamStore
 from autopilot.types import RefSample
 from sitl.battery import Battery
+from sitl.dynamics.compile_state import default_core
 from sitl.dynamics.quadrotor import QuadParams
 from sitl.dynamics.quadrotor_compiled import make_quadrotor
 from sitl.faults import FaultSpec, FaultState, inject_failure
@@ -58,7 +58,7 @@ class SimConfig:
     # core: "numba" (compiled: sitl/dynamics/kernels.py, the per-period loop and the flight kernel; the
     # reference's results, tests/test_compiled_core.py and test_flight_kernel.py) or "python" (the readable
     # reference, step by step); the default comes from SITL_CORE, else numba
-    core: str = field(default_factory=lambda: os.environ.get("SITL_CORE", "numba"))
+    core: str = field(default_factory=default_core)
     sensors: str = "ideal"  # ideal (the paper's: the state itself) | realistic (sensor models + EKF)
     faults: list[FaultSpec] = field(default_factory=list)  # scheduled failures (`--inject`), sim times
 

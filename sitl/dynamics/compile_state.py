@@ -20,6 +20,11 @@ NOTICE = ("compiling the flight kernels (numba, once per install or kernel chang
 _ROOT = Path(__file__).resolve().parents[2]
 
 
+def default_core() -> str:
+    """The dynamics core when none is asked for: $SITL_CORE, else numba (SimConfig's default, `--core`'s)."""
+    return os.environ.get("SITL_CORE", "numba")
+
+
 def _warm_marker() -> Path:
     """Where a warm cache is remembered: beside numba's cache (NUMBA_CACHE_DIR, or the kernels' __pycache__), so
     emptying the cache forgets it too."""
