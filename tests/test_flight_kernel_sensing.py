@@ -36,6 +36,8 @@ from sitl.dynamics.stretch_kernel import EXIT_NOISE, EXIT_SENSING
 from sitl.faults import parse_inject
 from sitl.sensors import SensorSuite
 from sitl.sensors import compiled as SC
+from sitl.sensors import normals as NR
+from sitl.sensors.normals import fill_normals
 from sitl.sim import (
     DEFAULT_HOME,
     SampleCollector,
@@ -118,7 +120,7 @@ def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():
             got.append(b.draw())
             continue
         need = int(rng.choice([1, 3, BLOCK - 1, BLOCK, 2 * BLOCK + 7]))
-        rows = b.rows(need, SC.fill_normals if rng.random() < 0.5 else None)  # (the kernel's fill, numpy's)
+        rows = b.rows(need, fill_normals if rng.random() < 0.5 else None)  # (the kernel's fill, numpy's)
         k0 = b.k
         assert len(rows) - k0 >= need
         take = min(need if rng.random() < 0.3 else int(rng.integers(0, need + 1)), len(want) - len(got))
@@ -127,19 +129,26 @@ def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():
     assert got == want
 
 
-def test_compiled_normals_are_numpys():
-    """fill_normals (numba's ziggurat over the generator's bit generator) gives numpy's standard_normal bit for
-    bit and leaves the generator where numpy would: over ~3 million draws (the ziggurat's rare wedge and tail
-    branches included) and shapes of each sensor's rows."""
+@pytest.mark.parametrize("path", ["pcg64", "generator"])
+def test_compiled_normals_are_numpys(path, monkeypatch):
+    """fill_normals gives numpy's standard_normal bit for bit and leaves the generator where numpy would: over
+    ~3 million draws (the ziggurat's rare wedge and tail branches included) and shapes of each sensor's rows,
+    on both its paths (PCG64's state words in place; numba's port over the bit generator, the fallback)."""
+    assert NR._LAYOUT_OK  # (this numpy's PCG64 struct as normals.py reads it; else only the fallback runs)
+    if path == "generator":
+        monkeypatch.setattr(NR, "_LAYOUT_OK", False)
     for seed, shape in ((0, (1024, 12)), (1, (3 * 1024, 9)), (2, (1024, 2)), (3, (5, 3))):
         a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        a.random(), b.random()  # (a generator part way through its stream, not only a fresh one)
         for _ in range(60 if shape[0] >= 1024 else 3):
             want = a.standard_normal(shape)
             got = np.empty(shape)
-            SC.fill_normals(b, got)
+            fill_normals(b, got)
             assert np.array_equal(got, want)
         assert a.bit_generator.state == b.bit_generator.state
         assert a.random() == b.random()
+    with pytest.raises(ValueError, match="C-contiguous"):
+        fill_normals(np.random.default_rng(0), np.empty((4, 4))[:, :2])
 
 
 # ---------------------------------------------------------------------------------------------- the estimator

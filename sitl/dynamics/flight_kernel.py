@@ -96,8 +96,8 @@ from sitl.dynamics.stretch_kernel import (
     fill_geodetic,
     fly_stretch,
 )
-from sitl.sensors import compiled as SC
 from sitl.sensors.ideal import SensorModel
+from sitl.sensors.normals import fill_normals
 from sitl.sensors.suite import SensorSuite
 
 _WARMED: set[str] = set()  # what FlightKernel._warm has loaded in this process ("kernel", "sensing")
@@ -156,7 +156,7 @@ class FlightKernel:
                     self.pid_i, self.mix_f, self.sl, self.sv, 0)
         fill_geodetic(self.smp[:0], self.geo)
         if self.sensing:
-            SC.fill_normals(np.random.default_rng(0), np.empty((1, 1)))  # (a throwaway generator)
+            fill_normals(np.random.default_rng(0), np.empty((1, 1)))  # (a throwaway generator)
 
     def _parameters(self) -> None:
         sim, p = self.sim, self.sim.params

@@ -5,7 +5,7 @@ that between stretches they hold what the reference would have left.
 
 While neither the suite nor the estimator has stepped in Python since the last stretch (only the control of an
 MPC solve step ran), the arrays still hold their state and are not packed again (`_synced`). Each sensor's
-normals are drawn ahead to cover the stretch (`_Normals.rows`, numba's ziggurat: `SC.fill_normals`).
+normals are drawn ahead to cover the stretch (`_Normals.rows`, numpy's ziggurat compiled: sitl/sensors/normals.py).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from autopilot.estimation import ekf_compiled as EC
 from autopilot.estimation.ekf import EkfEstimator
 from sitl.dynamics.stretch_kernel import RD_N, SNAP_N
 from sitl.sensors import compiled as SC
+from sitl.sensors.normals import fill_normals
 from sitl.sensors.suite import SensorSuite
 
 
@@ -36,7 +37,7 @@ class KernelSensing:
         if realistic:  # each sensor's first noise block drawn through the compiled ziggurat (the same numbers)
             for m in (sim.sensors.imu, sim.sensors.gps, sim.sensors.baro, sim.sensors.mag):
                 if m.noise.buf is None:
-                    m.noise.rows(1, SC.fill_normals)
+                    m.noise.rows(1, fill_normals)
         # (last IMU sample, estimator time) as the last stretch left the suite and the estimator
         self._synced: tuple | None = None
 
@@ -80,7 +81,7 @@ class KernelSensing:
         for j, (m, period) in enumerate(((suite.imu, 0.0), (suite.gps, sp[SC.P_GPS_PERIOD]),
                                          (suite.baro, sp[SC.P_BARO_PERIOD]), (suite.mag, sp[SC.P_MAG_PERIOD]))):
             n = need if period <= 0.0 else min(need, int(steps_s / period) + 2)
-            out.append(m.noise.rows(n, SC.fill_normals))
+            out.append(m.noise.rows(n, fill_normals))
             self.nk[j] = m.noise.k
         return out
 

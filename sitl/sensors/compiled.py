@@ -257,17 +257,5 @@ def rotate_to_body(qw, qx, qy, qz, x, y, z):
             2 * (qx * qz + qw * qy) * x + 2 * (qy * qz - qw * qx) * y + (1 - 2 * (qx * qx + qy * qy)) * z)
 
 
-@njit(cache=True, nogil=True)
-def fill_normals(rng, out):
-    """out (2-D, C-contiguous) filled row after row with unit normals from the numpy Generator rng: numba's port
-    of numpy's ziggurat (`Generator.standard_normal`) over the generator's own bit generator, so the numbers
-    and the generator's state after are those of `rng.standard_normal(out=out)` (tests/test_flight_kernel_sensing.py),
-    in about half numpy's time (~5 against ~9 ns a normal on the development VM; numpy calls through its
-    generic fill loop). `_Normals.rows` draws its blocks ahead with it."""
-    flat = out.reshape(-1)
-    for i in range(flat.shape[0]):
-        flat[i] = rng.standard_normal()
-
-
 # numba's cache stamp: this file and what its kernels call or read (autopilot/compiled_cache.py)
 track(globals(), C, _ekf_compiled, _atmosphere)

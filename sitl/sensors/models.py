@@ -84,8 +84,8 @@ class _Normals:
         """The block in use and those drawn ahead as one (m, n) array whose row k is the next draw, with at
         least `need` rows from k on (more blocks drawn ahead as needed). `fill(rng, out)`: what draws the blocks
         ahead (default the generator's standard_normal(out=)); the compiled core passes its own
-        (sitl/sensors/compiled.py `fill_normals`: numba's port of numpy's ziggurat over the same bit generator,
-        the same numbers at about half the cost)."""
+        (sitl/sensors/normals.py `fill_normals`: numpy's PCG64 and ziggurat compiled, the same numbers at
+        about a third of numpy's cost)."""
         if self.k >= BLOCK:
             self._next(fill)
         buf = self.buf
