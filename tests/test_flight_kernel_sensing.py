@@ -32,7 +32,7 @@ from autopilot.params import ParamStore
 from sitl.dynamics.flight_kernel import FlightKernel
 from sitl.dynamics.quadrotor import QuadParams, euler_to_quat
 from sitl.dynamics.quadrotor_compiled import make_quadrotor
-from sitl.dynamics.stretch_kernel import EXIT_NOISE, EXIT_SENSING
+from sitl.dynamics.stretch_kernel import EXIT_NOISE, EXIT_SENSING, RD_N, SNAP_N, _snapshot
 from sitl.faults import parse_inject
 from sitl.sensors import SensorSuite
 from sitl.sensors import compiled as SC
@@ -102,6 +102,32 @@ def test_compiled_sensor_step_equals_the_models(params):
             assert all(v == vars(b)[n] for n, v in vars(a).items() if n not in ("noise", "params", "frame", "v"))
         assert fast._t_prev == ref._t_prev
     assert compiled > 5000 and blocked >= 5 and gps > 40  # both paths ran, GPS fixes delivered through the ring
+
+
+def test_a_step_snapshot_holds_what_the_reading_before_it_is_made_of():
+    """_snapshot before a control step's sensing: a partial one (the step cannot be taken back) holds all that
+    KernelSensing.unpack reads of the step before (reading_of: the reading, the last fix's fields); a full one
+    taken back restores every array the sensing and estimation may change."""
+    rng = np.random.default_rng(8)
+    arrays = (rng.standard_normal(SC.SS_N), rng.standard_normal(SC.LS_N), rng.standard_normal(EC.ES_N),
+              rng.standard_normal(16), rng.standard_normal(RD_N), rng.standard_normal((EC.HIST_N, 6)),
+              rng.integers(0, 9, 4))
+    ss, last, es, x, rd, hist, nk = arrays
+    last[EC.M_GPS + 10], last[EC.M_GPS + 11] = 3.0, 11.0  # (fix type and satellites: whole numbers)
+    es[EC.S_HI] = 5.0
+    o = SC.SS_N + SC.LS_N + EC.ES_N + 16
+    for full in (False, True):
+        snap, snap_nk = np.zeros(SNAP_N), np.zeros(4, dtype=np.int64)
+        _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, False, full)
+        assert EC.reading_of(snap[o:o + RD_N], snap[SC.SS_N:SC.SS_N + SC.LS_N]) == EC.reading_of(rd, last)
+    kept = [a.copy() for a in arrays]
+    for a in arrays:  # the step's sensing and estimation write them
+        a[...] = rng.integers(-9, 9, a.shape)
+    _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, True, True)
+    r = (5 + 1) % EC.HIST_N  # (the history row the step writes next: the only one kept)
+    for a, b in zip((ss, last, es, x, rd, nk), (*kept[:5], kept[6]), strict=True):
+        assert np.array_equal(a, b)
+    assert np.array_equal(hist[r], kept[5][r])
 
 
 def test_normals_drawn_ahead_are_the_normals_drawn_on_demand():

@@ -107,14 +107,23 @@ def _swap(snap, o, v, back):
 def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back, full):
     """The state one control step's sensing and estimation can change (the history row it may write next) into
     the snapshot, or (back) the snapshot into the state; the covariance apart (_snapshot_p). Array by array,
-    element by element. Not `full`: the reading and the measurements only. The rest is read back only at a step
-    that is taken back, and a step is taken back only at the stretch's first control step or when the estimator
-    hands it back (EXIT_SENSING), which `_may_hand_back` tells before the sensing runs; the reading and the
-    measurements from before the step are read at any step the stretch stops after (FlightKernel._unpack_sensing)."""
+    element by element. Not `full`: the reading and the last GPS fix's fields of the measurements only. The rest
+    is read back only at a step that is taken back, and a step is taken back only at the stretch's first control
+    step or when the estimator hands it back (EXIT_SENSING), which `_may_hand_back` tells before the sensing
+    runs; the reading and the fix's quality from before the step are read at any step the stretch stops after
+    (KernelSensing.unpack: ekf_compiled.reading_of reads the fix's fields, M_GPS .. M_GPS + 11, and no other
+    measurement)."""
     o = ss.shape[0]
     if full:
         _swap(snap, 0, ss, back)
-    o = _swap(snap, o, last, back)
+        o = _swap(snap, o, last, back)
+    else:
+        for i in range(EC.M_GPS, EC.M_GPS + 12):
+            if back:
+                last[i] = snap[o + i]
+            else:
+                snap[o + i] = last[i]
+        o += last.shape[0]
     if full:
         _swap(snap, o, es, back)
         _swap(snap, o + es.shape[0], x, back)
