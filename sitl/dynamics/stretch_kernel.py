@@ -118,11 +118,7 @@ def _snapshot(ss, last, es, x, rd, hist, nk, snap, snap_nk, back, full):
         _swap(snap, 0, ss, back)
         o = _swap(snap, o, last, back)
     else:
-        for i in range(EC.M_GPS, EC.M_GPS + 12):
-            if back:
-                last[i] = snap[o + i]
-            else:
-                snap[o + i] = last[i]
+        _swap(snap, o + EC.M_GPS, last[EC.M_GPS:EC.M_GPS + 12], back)
         o += last.shape[0]
     if full:
         _swap(snap, o, es, back)
